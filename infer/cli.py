@@ -53,7 +53,7 @@ def _build(cls, data: dict, where: str):
 
 def load_infer_config(path: str | None) -> InferConfig:
     """An InferConfig from a YAML preset with sections grid, coarse, refine, estimate and the
-    keys image_size, cache_dir; defaults when path is None."""
+    keys image_size, image_scale, cache_dir; defaults when path is None."""
     if path is None:
         return InferConfig()
     p = Path(path)
@@ -66,11 +66,14 @@ def load_infer_config(path: str | None) -> InferConfig:
             kw[key] = _build(_SECTIONS[key], value, f"{p}:{key}")
         elif key == "image_size":
             kw[key] = tuple(value) if value is not None else None
+        elif key == "image_scale":
+            kw[key] = None if value is None else float(value)
         elif key == "cache_dir":
             kw[key] = value
         else:
             raise ValueError(
-                f"{p}: unknown key {key!r}; known: {sorted(_SECTIONS)} + image_size, cache_dir"
+                f"{p}: unknown key {key!r}; known: {sorted(_SECTIONS)} + image_size, image_scale, "
+                "cache_dir"
             )
     return InferConfig(**kw)
 
@@ -156,6 +159,11 @@ def main(argv: list[str] | None = None) -> int:
         predictor = Predictor(args.checkpoint, args.device, cfg)
         inp = Path(args.input)
         info = records.read_dataset_info(inp) if (inp / "dataset.json").is_file() else None
+        if info is not None and not set(info.categories) & set(predictor.categories):
+            raise ValueError(
+                f"--checkpoint: {args.checkpoint} is a model of {predictor.categories}, but the "
+                f"dataset {inp} has only {sorted(info.categories)}"
+            )
         box_file = json.loads(Path(args.boxes).read_text()) if args.boxes else None
         items = list(iter_inputs(inp, args.split, args.K))
     except (ValueError, RecordError, OSError) as exc:

@@ -1,9 +1,16 @@
 """The predictor: a trained checkpoint + the coarse-to-fine estimator, on full images.
 
-An image (H, W, 3) with its camera K is fitted into the model's canvas exactly as in training
-(resized keeping the aspect ratio, padded centred; K follows through posecore.imageops), the
-network gives the stride-8 feature map, and the estimator works at that resolution with the
-feature map's own K. Poses are 3D, so they hold for the original image unchanged.
+An image (H, W, 3) with its camera K is put on the network's canvas (resized keeping the
+aspect ratio, padded centred; K follows through posecore.imageops), the network gives the
+stride-8 feature map, and the estimator works at that resolution with the feature map's own K.
+Poses are 3D, so they hold for the original image unchanged.
+
+The canvas is, in this order of precedence: `image_scale` (the image resized by that factor,
+padded up to multiples of 32: the canvas follows each image's size), `image_size` (a fixed
+canvas the image is fitted into), or the training canvas. The network is fully convolutional,
+so it need not see the training canvas: on the demo's 320 x 240 renders (trained fitted into
+192 x 256, i.e. at scale 0.8) inference at scale 1.0 raised L0 accuracy at pi/6 from 0.71 to
+0.95, because the objects cover more stride-8 cells (see the README).
 """
 
 from __future__ import annotations
@@ -22,6 +29,13 @@ from infer.refine import RefineConfig
 from posecore import imageops
 from posecore.imageops import LabelledImage
 
+#: the network's canvas sides must be multiples of this (its deepest stride)
+CANVAS_MULTIPLE = 32
+
+
+def _ceil_to(x: int, m: int) -> int:
+    return max(m, -(-x // m) * m)
+
 
 @dataclass(frozen=True)
 class InferConfig:
@@ -33,6 +47,8 @@ class InferConfig:
     estimate: EstimateConfig = EstimateConfig()
     #: network input canvas [H, W] (multiples of 32); None = the training canvas
     image_size: tuple[int, int] | None = None
+    #: resize every image by this factor and pad to multiples of 32 (overrides image_size)
+    image_scale: float | None = None
     cache_dir: str | None = field(default_factory=lambda: str(default_cache_dir()))
 
 
@@ -64,6 +80,8 @@ class Predictor:
         self.net, self.bank, self.train_config = loaded.model, loaded.bank, loaded.config
         self.length_unit = loaded.length_unit
         self.canvas = tuple(self.config.image_size or self.train_config.data.image_size)
+        if self.config.image_scale is not None and not self.config.image_scale > 0:
+            raise ValueError(f"image_scale: expected > 0, got {self.config.image_scale}")
         cache_dir = Path(self.config.cache_dir) if self.config.cache_dir else None
         self.models = []
         for name in self.bank.categories:
@@ -84,12 +102,22 @@ class Predictor:
     def categories(self) -> list[str]:
         return [m.name for m in self.models]
 
+    def canvas_for(self, height: int, width: int) -> tuple[int, int]:
+        """The canvas (H, W) an image of this size is put on (see the module docstring)."""
+        if self.config.image_scale is None:
+            return self.canvas
+        s = self.config.image_scale
+        return (
+            _ceil_to(round(height * s), CANVAS_MULTIPLE),
+            _ceil_to(round(width * s), CANVAS_MULTIPLE),
+        )
+
     def prepare(self, rgb: np.ndarray, K: np.ndarray) -> Prepared:
         """Fit an RGB uint8 image (H, W, 3) into the canvas and compute its feature map."""
         t0 = time.perf_counter()
         img = LabelledImage(rgb, np.asarray(K, float), [], None, None)
-        Hc, Wc = self.canvas
-        s = min(Wc / img.width, Hc / img.height)
+        Hc, Wc = self.canvas_for(img.height, img.width)
+        s = self.config.image_scale or min(Wc / img.width, Hc / img.height)
         w, h = max(1, round(img.width * s)), max(1, round(img.height * s))
         if (w, h) != (img.width, img.height):
             img = imageops.resize(img, w, h)
