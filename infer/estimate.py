@@ -8,7 +8,8 @@ with multi-object reasoning (METHOD.md sections 5 and 6).
        an overlap goes to the object with the higher sum over the overlap + 0.5 x the sum over
        the rest of its mask
     -> round 2 under the assigned masks
-    -> confidence = sum of the object score over its winning pixels.
+    -> confidence = sum over the object's silhouette of (object - clutter) score (or, as in
+       the reference, the sum of the object score over its winning pixels).
 
 Everything happens at the feature-map resolution with the feature map's own K; poses are the
 same 3D poses the full image shows.
@@ -39,10 +40,16 @@ class EstimateConfig:
     second_round_steps: int = 100
     #: object masks overlapping more than this (IoU) are one object: the better is kept
     duplicate_iou: float = 0.5
-    #: objects whose confidence per feature-map pixel is below this are dropped
-    min_confidence: float = 0.0
+    #: objects whose confidence per feature-map pixel is below this are dropped (default:
+    #: none; evaluation ranks by confidence, so a low one costs little)
+    min_confidence: float = float("-inf")
     #: coarse searches with found objects explained away (1 = the reference's single search)
     proposal_rounds: int = 2
+    #: "evidence": sum over the object's rendered silhouette of (object - clutter) score, so
+    #: that silhouette pixels the features do not support count against it; "paper": sum of
+    #: the object score over its winning pixels (the reference), which grows with the
+    #: rendered area and let oversized hypotheses outrank the true objects (README, Results)
+    confidence: str = "evidence"
 
 
 @dataclass
@@ -177,6 +184,14 @@ def _merge_duplicates(hyps: list[_Hypothesis], iou: float) -> list[_Hypothesis]:
     return kept
 
 
+def _confidence(h: _Hypothesis, winning: torch.Tensor, rule: str) -> float:
+    """A hypothesis' confidence from its score map (H, W) and winning pixels (H, W) bool."""
+    if rule == "paper":
+        return float((torch.nan_to_num(h.score_map, nan=0.0) * winning).sum())
+    clutter = h.scores.clutter_score.reshape(h.score_map.shape).to(h.score_map.dtype)
+    return float(torch.nansum(h.score_map - clutter))
+
+
 def estimate(
     feature_map: torch.Tensor,
     K: np.ndarray,
@@ -235,9 +250,11 @@ def estimate(
         )
     else:
         final_masks = torch.stack([h.mask for h in found])
+    if config.confidence not in ("evidence", "paper"):
+        raise ValueError(f"confidence: expected 'evidence' or 'paper', got {config.confidence!r}")
     out = []
     for h, m in zip(found, final_masks, strict=True):
-        conf = float((torch.nan_to_num(h.score_map, nan=0.0) * m).sum())
+        conf = _confidence(h, m, config.confidence)
         if conf / (H * W) < config.min_confidence or not m.any():
             continue
         out.append(Estimate(h.model.name, h.pose.detach().double().numpy(), conf, m.numpy(),

@@ -118,3 +118,38 @@ def test_closed_loop_two_overlapping_objects(mesh, vfeat):
     assert len(ests) >= 2
     for rot, dist in errs:
         assert rot < 5.0 and dist < 0.02, errs
+
+
+def test_evidence_confidence_ranks_the_true_pose_above_an_oversized_one(mesh, vfeat):
+    """On a map showing one object, a hypothesis 40% closer (so larger) covers more pixels; the
+    evidence (object - clutter over the silhouette) counts its unsupported pixels against it,
+    and equals a direct sum over the rendered pixels."""
+    from infer.estimate import _confidence, _Hypothesis
+    from infer.refine import ImageScores
+
+    rng = np.random.default_rng(3)
+    vp = Viewpoint(2.2, 0.25, 0.05, 26.0, 28.0, 20.0, 375.0)
+    gt = pascal3d.to_cam_from_obj(vp, K)
+    fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, [gt], K, (H, W), rng, 0.06, 0.0)
+    model = CategoryModel("car", mesh, vfeat, clutter, SMALL_GRID)
+    scores = ImageScores.compute(fmap, vfeat, clutter)
+    big = gt.copy()
+    big[:3, 3] *= 0.6
+    conf = {}
+    for name, pose in (("true", gt), ("big", big)):
+        h = _Hypothesis(model, scores, torch.tensor(pose, dtype=fmap.dtype), 0.0, 0.0)
+        h.update_masks(torch.as_tensor(K, dtype=fmap.dtype))
+        area = int((~torch.isnan(h.score_map)).sum())
+        conf[name] = {r: _confidence(h, h.mask, r) for r in ("paper", "evidence")} | {"area": area}
+    assert conf["big"]["area"] > 2 * conf["true"]["area"]
+    assert conf["true"]["evidence"] > 0 > conf["big"]["evidence"], conf
+    assert conf["true"]["paper"] > 0
+    # direct: render the true pose's features, dot with the map, minus clutter, over the mask
+    from posecore.diff import rasterize, render_features
+
+    T = torch.tensor(gt, dtype=torch.float32)[None]
+    vc = transform_points(T[:, :3, :3], T[:, :3, 3], torch.tensor(mesh.vertices).float())
+    frag = rasterize(vc, torch.tensor(mesh.faces), torch.tensor(K).float(), (H, W))
+    feat = render_features(frag, vfeat.float())[0]  # (C, H, W)
+    direct = ((feat * fmap).sum(0) - torch.einsum("c,chw->hw", clutter, fmap))[frag.mask[0]]
+    assert abs(float(direct.sum()) - conf["true"]["evidence"]) < 1e-3 * abs(float(direct.sum()))
