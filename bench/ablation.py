@@ -4,7 +4,12 @@ occlusion level, with vs without multi-object reasoning, and pose-grid sizes. Ea
 a `c2f infer` + `c2f eval` run; prints one JSON line with the per-level figures.
 
     python bench/ablation.py --checkpoint RUN/checkpoints/last.pt --data TEST_DATASET
-        [--variants generative,boxes,no_multi,grid_6x2x2,grid_18x6x6] [--max-images N]
+        [--variants generative,boxes,no_multi,...] [--max-images N]
+
+Variants (VARIANTS): generative, boxes, no_multi, paper_confidence (the reference's confidence
+rule), training_canvas (images fitted into the training canvas instead of image_scale),
+grid_6x2x2 / grid_12x3x3 / grid_18x6x6 (rotations), loc_3x3x3 / loc_9x9x9 / loc_12x12x12
+(locations x distances), each over the base config (default configs/infer/fast.yaml).
 """
 
 from __future__ import annotations
@@ -19,33 +24,42 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-GRIDS = {
-    "grid_6x2x2": {"azimuths": 6, "elevations": 2, "thetas": 2},
-    "grid_12x3x3": {"azimuths": 12, "elevations": 3, "thetas": 3},
-    "grid_18x6x6": {"azimuths": 18, "elevations": 6, "thetas": 6},
-    "loc_3x3x3": {"locations": [3, 3], "distances": 3},
-    "loc_12x12x12": {"locations": [12, 12], "distances": 12},
+#: variant -> (extra `c2f infer` flags, overrides of the base config's sections)
+VARIANTS: dict[str, tuple[list[str], dict]] = {
+    "generative": ([], {}),
+    "boxes": (["--init", "boxes"], {}),
+    "no_multi": (["--no-multi-object"], {}),
+    "paper_confidence": ([], {"estimate": {"confidence": "paper"}}),
+    "training_canvas": ([], {"image_scale": None}),
+    "grid_6x2x2": ([], {"grid": {"azimuths": 6, "elevations": 2, "thetas": 2}}),
+    "grid_12x3x3": ([], {"grid": {"azimuths": 12, "elevations": 3, "thetas": 3}}),
+    "grid_18x6x6": ([], {"grid": {"azimuths": 18, "elevations": 6, "thetas": 6}}),
+    "loc_3x3x3": ([], {"grid": {"locations": [3, 3], "distances": 3}}),
+    "loc_9x9x9": ([], {"grid": {"locations": [9, 9], "distances": 9}}),
+    "loc_12x12x12": ([], {"grid": {"locations": [12, 12], "distances": 12}}),
 }
 
 
 def run_variant(name: str, args, tmp: Path) -> dict:
+    if name not in VARIANTS:
+        raise SystemExit(f"--variants: unknown {name!r}; known: {sorted(VARIANTS)}")
+    flags, overrides = VARIANTS[name]
     pred, metrics = tmp / f"{name}.json", tmp / f"{name}_metrics.json"
     cmd = [sys.executable, "-m", "c2f", "infer", "--checkpoint", args.checkpoint,
-           "--input", args.data, "--out", str(pred), "--quiet"]  # fmt: skip
+           "--input", args.data, "--out", str(pred), "--quiet", *flags]  # fmt: skip
     if args.max_images:
         cmd += ["--max-images", str(args.max_images)]
-    if name == "boxes":
-        cmd += ["--init", "boxes"]
-    elif name == "no_multi":
-        cmd += ["--no-multi-object"]
-    if name in GRIDS or args.base_config:
-        import yaml
+    import yaml
 
-        base = yaml.safe_load(Path(args.base_config).read_text()) if args.base_config else {}
-        base.setdefault("grid", {}).update(GRIDS.get(name, {}))
-        cfg = tmp / f"{name}.yaml"
-        cfg.write_text(yaml.safe_dump(base))
-        cmd += ["--config", str(cfg)]
+    base = yaml.safe_load(Path(args.base_config).read_text()) if args.base_config else {}
+    for key, value in overrides.items():
+        if isinstance(value, dict):
+            base.setdefault(key, {}).update(value)
+        else:
+            base[key] = value
+    cfg = tmp / f"{name}.yaml"
+    cfg.write_text(yaml.safe_dump(base))
+    cmd += ["--config", str(cfg)]
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, cwd=ROOT)
     seconds = time.perf_counter() - t0
@@ -64,7 +78,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--checkpoint", required=True)
     ap.add_argument("--data", required=True)
-    ap.add_argument("--variants", default="generative,boxes,no_multi")
+    ap.add_argument("--variants", default=",".join(VARIANTS), help="default: all")
     ap.add_argument("--base-config", default="configs/infer/fast.yaml")
     ap.add_argument("--max-images", type=int)
     args = ap.parse_args()

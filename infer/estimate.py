@@ -48,7 +48,8 @@ class EstimateConfig:
     #: "evidence": sum over the object's rendered silhouette of (object - clutter) score, so
     #: that silhouette pixels the features do not support count against it; "paper": sum of
     #: the object score over its winning pixels (the reference), which grows with the
-    #: rendered area and let oversized hypotheses outrank the true objects (README, Results)
+    #: rendered area and let oversized hypotheses outrank the true objects (README, Results).
+    #: Duplicates are resolved by the same rule (evidence, or the paper's lowest loss).
     confidence: str = "evidence"
 
 
@@ -166,11 +167,15 @@ def compete(score: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return assigned
 
 
-def _merge_duplicates(hyps: list[_Hypothesis], iou: float) -> list[_Hypothesis]:
-    """Keep hypotheses (lowest loss first) whose masks overlap no kept one above iou, and
-    drop those with empty masks."""
+def _merge_duplicates(hyps: list[_Hypothesis], iou: float, rule: str) -> list[_Hypothesis]:
+    """Keep hypotheses (best first: the highest evidence, or with rule "paper" the lowest
+    loss) whose masks overlap no kept one above iou, and drop those with empty masks."""
     kept: list[_Hypothesis] = []
-    for h in sorted(hyps, key=lambda h: h.loss):
+
+    def rank(h: _Hypothesis) -> float:
+        return h.loss if rule == "paper" else -_confidence(h, h.mask, rule)
+
+    for h in sorted(hyps, key=rank):
         if not h.mask.any():
             continue
         dup = False
@@ -206,6 +211,8 @@ def estimate(
     found objects explain are neutralised and the grid is searched again, so that objects
     next to or behind stronger ones still get proposals. Returns estimates by confidence.
     """
+    if config.confidence not in ("evidence", "paper"):
+        raise ValueError(f"confidence: expected 'evidence' or 'paper', got {config.confidence!r}")
     C, H, W = feature_map.shape
     Kt = torch.as_tensor(K, dtype=feature_map.dtype)
     scores = {
@@ -234,7 +241,7 @@ def estimate(
             break
         _refine_batch(new, Kt, config.refine)
         before = len(found)
-        found = _merge_duplicates(found + new, config.duplicate_iou)
+        found = _merge_duplicates(found + new, config.duplicate_iou, config.confidence)
         if len(found) == before:
             break  # nothing new: the evidence is explained
     if not found:
@@ -250,8 +257,6 @@ def estimate(
         )
     else:
         final_masks = torch.stack([h.mask for h in found])
-    if config.confidence not in ("evidence", "paper"):
-        raise ValueError(f"confidence: expected 'evidence' or 'paper', got {config.confidence!r}")
     out = []
     for h, m in zip(found, final_masks, strict=True):
         conf = _confidence(h, m, config.confidence)
