@@ -61,7 +61,7 @@ def run_variant(name: str, args, tmp: Path) -> dict:
     cfg.write_text(yaml.safe_dump(base))
     cmd += ["--config", str(cfg)]
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, cwd=ROOT)
+    subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)  # one JSON line out
     seconds = time.perf_counter() - t0
     subprocess.run([sys.executable, "-m", "c2f", "eval", "--pred", str(pred), "--gt", args.data,
                     "--out", str(metrics)], check=True, cwd=ROOT, capture_output=True)  # fmt: skip
