@@ -40,8 +40,8 @@ class EstimateConfig:
     second_round_steps: int = 100
     #: object masks overlapping more than this (IoU) are one object: the better is kept
     duplicate_iou: float = 0.5
-    #: objects whose confidence per feature-map pixel is below this are dropped (default:
-    #: none; evaluation ranks by confidence, so a low one costs little)
+    #: objects whose confidence per feature-map pixel is below this are dropped, before the
+    #: pixel competition and at the end (-inf: none)
     min_confidence: float = float("-inf")
     #: coarse searches with found objects explained away (1 = the reference's single search)
     proposal_rounds: int = 2
@@ -214,6 +214,7 @@ def estimate(
     if config.confidence not in ("evidence", "paper"):
         raise ValueError(f"confidence: expected 'evidence' or 'paper', got {config.confidence!r}")
     C, H, W = feature_map.shape
+    floor = config.min_confidence * H * W
     Kt = torch.as_tensor(K, dtype=feature_map.dtype)
     scores = {
         m.name: ImageScores.compute(feature_map, m.vertex_features, m.clutter) for m in models
@@ -244,6 +245,9 @@ def estimate(
         found = _merge_duplicates(found + new, config.duplicate_iou, config.confidence)
         if len(found) == before:
             break  # nothing new: the evidence is explained
+    # Unsupported hypotheses take no part in the pixel competition (they would take pixels
+    # from the true objects and bend their second round).
+    found = [h for h in found if _confidence(h, h.mask, config.confidence) >= floor]
     if not found:
         return []
     if config.multi_object and len(found) > 1:
@@ -260,7 +264,7 @@ def estimate(
     out = []
     for h, m in zip(found, final_masks, strict=True):
         conf = _confidence(h, m, config.confidence)
-        if conf / (H * W) < config.min_confidence or not m.any():
+        if conf < floor or not m.any():
             continue
         out.append(Estimate(h.model.name, h.pose.detach().double().numpy(), conf, m.numpy(),
                             h.coarse_score, {"loss": h.loss}))  # fmt: skip
