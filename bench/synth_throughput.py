@@ -17,10 +17,11 @@ import time
 from pathlib import Path
 
 from synth.config import load_config
-from synth.pipeline import run
+from synth.pipeline import run, silence_stdout
 
 
 def _bare_worker(args):
+    silence_stdout()  # Blender's render log would precede the JSON line
     cfg, base_seed, scene_ids, out, threads = args
     from posecore.textures import TextureSource
     from synth.blender import scene as bscene
@@ -40,6 +41,7 @@ def _bare_worker(args):
 
 
 def _memory_worker(args):
+    silence_stdout()  # Blender's render log would precede the JSON line
     cfg, base_seed, n, out = args
     import resource
 

@@ -18,6 +18,7 @@ held-out images) eight times: the curve gives the accuracy against minutes of tr
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import os
@@ -58,7 +59,8 @@ def measure(cfg: TrainConfig, data: Path, work: Path, steps: int, warmup: int) -
     run = work / "speed"
     shutil.rmtree(run, ignore_errors=True)
     t0 = time.perf_counter()
-    train(cfg, run, stop_at_step=warmup + steps, progress=False)
+    with contextlib.redirect_stdout(sys.stderr):  # the loop's log lines: stdout is the JSON
+        train(cfg, run, stop_at_step=warmup + steps, progress=False)
     wall = time.perf_counter() - t0
     with open(run / "metrics.csv", newline="") as f:
         rows = [r for r in csv.DictReader(f) if r["loss"] and int(r["step"]) > warmup]
@@ -142,7 +144,8 @@ def main(argv: list[str] | None = None) -> int:
             cfg.checkpoint_every = max(1, steps // 4)
             run = Path(args.out) if args.out else work / "accuracy"
             t0 = time.perf_counter()
-            res = train(cfg, run, progress=False)
+            with contextlib.redirect_stdout(sys.stderr):
+                res = train(cfg, run, progress=False)
             with open(run / "metrics.csv", newline="") as f:
                 curve = [
                     {

@@ -106,12 +106,17 @@ def write_header(out: Path, cfg: SynthConfig, pool: ModelPool, base_seed: int, s
 _WORKER: dict = {}
 
 
-def _init_worker(cfg: SynthConfig, base_seed: int, out: str, split: str, threads: int) -> None:
-    # Blender prints a line per render to stdout (fd 1, from C): silence it in the workers so
-    # that the parent's progress bar stays readable; errors still reach stderr.
+def silence_stdout() -> None:
+    """Point this process's fd 1 at /dev/null. Blender prints a line per render to stdout
+    (from C, so sys.stdout cannot catch it); worker processes call this so that the parent's
+    progress bar or JSON line stays readable. Errors still reach stderr."""
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, 1)
     os.close(devnull)
+
+
+def _init_worker(cfg: SynthConfig, base_seed: int, out: str, split: str, threads: int) -> None:
+    silence_stdout()
     from posecore.textures import TextureSource
     from synth.blender import passes  # noqa: F401  (imports bpy: worker processes only)
     from synth.sampler import bundled_hdris

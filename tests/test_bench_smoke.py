@@ -15,8 +15,8 @@ def _run(script: str) -> dict:
     res = subprocess.run([sys.executable, f"bench/{script}", "--smoke"], cwd=ROOT,
                          capture_output=True, text=True, timeout=600)  # fmt: skip
     assert res.returncode == 0, res.stderr[-3000:]
-    lines = [ln for ln in res.stdout.splitlines() if ln.startswith("{")]
-    assert len(lines) == 1, res.stdout[-2000:]
+    lines = [ln for ln in res.stdout.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("{"), res.stdout[-2000:]
     return json.loads(lines[0])
 
 
