@@ -22,6 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import yaml
+
 ROOT = Path(__file__).resolve().parents[1]
 
 #: variant -> (extra `c2f infer` flags, overrides of the base config's sections)
@@ -49,8 +51,6 @@ def run_variant(name: str, args, tmp: Path) -> dict:
            "--input", args.data, "--out", str(pred), "--quiet", *flags]  # fmt: skip
     if args.max_images:
         cmd += ["--max-images", str(args.max_images)]
-    import yaml
-
     base = yaml.safe_load(Path(args.base_config).read_text()) if args.base_config else {}
     for key, value in overrides.items():
         if isinstance(value, dict):

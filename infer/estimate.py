@@ -52,6 +52,10 @@ class EstimateConfig:
     #: Duplicates are resolved by the same rule (evidence, or the paper's lowest loss).
     confidence: str = "evidence"
 
+    def __post_init__(self) -> None:
+        if self.confidence not in ("evidence", "paper"):
+            raise ValueError(f"confidence: expected 'evidence' or 'paper', got {self.confidence!r}")
+
 
 @dataclass
 class CategoryModel:
@@ -211,8 +215,6 @@ def estimate(
     found objects explain are neutralised and the grid is searched again, so that objects
     next to or behind stronger ones still get proposals. Returns estimates by confidence.
     """
-    if config.confidence not in ("evidence", "paper"):
-        raise ValueError(f"confidence: expected 'evidence' or 'paper', got {config.confidence!r}")
     C, H, W = feature_map.shape
     floor = config.min_confidence * H * W
     Kt = torch.as_tensor(K, dtype=feature_map.dtype)

@@ -28,9 +28,7 @@ from infer.grid import GridConfig, default_cache_dir
 from infer.refine import RefineConfig
 from posecore import imageops
 from posecore.imageops import LabelledImage
-
-#: the network's canvas sides must be multiples of this (its deepest stride)
-CANVAS_MULTIPLE = 32
+from train.config import CANVAS_MULTIPLE
 
 
 def _ceil_to(x: int, m: int) -> int:
@@ -50,6 +48,10 @@ class InferConfig:
     #: resize every image by this factor and pad to multiples of 32 (overrides image_size)
     image_scale: float | None = None
     cache_dir: str | None = field(default_factory=lambda: str(default_cache_dir()))
+
+    def __post_init__(self) -> None:
+        if self.image_scale is not None and not self.image_scale > 0:
+            raise ValueError(f"image_scale: expected > 0, got {self.image_scale}")
 
 
 @dataclass
@@ -80,8 +82,6 @@ class Predictor:
         self.net, self.bank, self.train_config = loaded.model, loaded.bank, loaded.config
         self.length_unit = loaded.length_unit
         self.canvas = tuple(self.config.image_size or self.train_config.data.image_size)
-        if self.config.image_scale is not None and not self.config.image_scale > 0:
-            raise ValueError(f"image_scale: expected > 0, got {self.config.image_scale}")
         cache_dir = Path(self.config.cache_dir) if self.config.cache_dir else None
         self.models = []
         for name in self.bank.categories:

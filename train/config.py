@@ -18,6 +18,9 @@ from typing import Any
 
 import yaml
 
+#: the network's canvas sides must be multiples of this (its deepest stride)
+CANVAS_MULTIPLE = 32
+
 __all__ = [
     "AugmentConfig",
     "ConfigError",
@@ -184,9 +187,12 @@ class TrainConfig:
     def validate(self) -> None:
         """Raise ConfigError naming the first field with an impossible value."""
         d, o = self.data, self.optim
-        if len(d.image_size) != 2 or any(int(s) != s or s <= 0 or s % 32 for s in d.image_size):
+        if len(d.image_size) != 2 or any(
+            int(s) != s or s <= 0 or s % CANVAS_MULTIPLE for s in d.image_size
+        ):
             raise ConfigError(
-                f"data.image_size: expected [H, W] multiples of 32, got {d.image_size}"
+                f"data.image_size: expected [H, W] multiples of {CANVAS_MULTIPLE}, "
+                f"got {d.image_size}"
             )
         for s in d.sources:
             if not (s.weight > 0 and math.isfinite(s.weight)):

@@ -123,4 +123,13 @@ def test_image_scale_canvas_and_intrinsics(setup):
     u_feat = (prep.K_feat @ X)[:2] / X[2]
     np.testing.assert_allclose(u_feat, (u_canvas + 0.5) / 8 - 0.5, atol=1e-9)
     with pytest.raises(ValueError, match="image_scale"):
-        Predictor(ckpt, config=InferConfig(image_scale=0.0, cache_dir=None))
+        InferConfig(image_scale=0.0, cache_dir=None)
+
+
+def test_unknown_confidence_rule_is_a_clear_error(tmp_path):
+    from infer.cli import load_infer_config
+
+    conf = tmp_path / "bad.yaml"
+    conf.write_text("estimate:\n  confidence: loudest\n")
+    with pytest.raises(ValueError, match="confidence.*loudest"):
+        load_infer_config(str(conf))
