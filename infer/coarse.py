@@ -14,6 +14,8 @@ rotation and distance at each peak make a proposal.
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +42,20 @@ class CoarseConfig:
     per_peak: int = 2
     #: rotations at one peak closer than this (degrees) count as one
     min_rotation_gap_deg: float = 45.0
+    #: 0: the per_peak rotations at a peak are the best by coarse score. n > 0: the n best
+    #: grid hypotheses at each peak are rendered and the per_peak rotations taken in the
+    #: order of `rerank_by` (infer.estimate), which corrects the coarse score's bias towards
+    #: small hypotheses inside the visible part of an occluded object (README, Results).
+    rerank_candidates: int = 0
+    #: "loss": the fine stage's render-and-compare loss; "evidence": the confidence rule's
+    #: sum over the silhouette of (object - clutter) score
+    rerank_by: str = "loss"
+
+    def __post_init__(self) -> None:
+        if self.rerank_by not in ("loss", "evidence"):
+            raise ValueError(f"rerank_by: expected 'loss' or 'evidence', got {self.rerank_by!r}")
+        if self.rerank_candidates < 0:
+            raise ValueError(f"rerank_candidates: expected >= 0, got {self.rerank_candidates}")
 
 
 @dataclass(frozen=True)
@@ -51,6 +67,8 @@ class Proposal:
     rotation_index: int
     distance_index: int
     location: tuple[float, float]
+    #: which peak (or box) of the image it belongs to
+    peak: int = 0
 
 
 class GridScorer:
@@ -129,26 +147,30 @@ def peaks(location_scores: np.ndarray, window: int, threshold: float) -> list[in
 
 
 def _proposals_at(
-    scores_rd: torch.Tensor, li: int, cache: PoseCache, locations, K, W, k: int, gap_deg: float
-) -> list[Proposal]:
-    """The k best (rotation, distance) at location li of scores (R, D, L), rotations at least
-    gap_deg apart (so that the fine stage gets distinct starts), as Proposals."""
+    scores_rd: torch.Tensor, li: int, cache: PoseCache, locations, K, W
+) -> Iterator[Proposal]:
+    """The (rotation, distance) hypotheses at location li of scores (R, D, L), best first, as
+    Proposals tagged with li as their peak (made lazily: callers take a few)."""
     n_d = scores_rd.shape[1]
     flat = scores_rd[:, :, li].reshape(-1)
-    order = torch.argsort(flat, descending=True).tolist()
     u, v = (float(x) for x in locations[li])
     dists = cache.distances(K[0, 0], W)
-    out: list[Proposal] = []
-    chosen: list[np.ndarray] = []
-    for best in order:
+    for best in torch.argsort(flat, descending=True).tolist():
         ri, ki = divmod(best, n_d)
-        R = pascal3d.rotation_from_angles(*cache.angles[ri])
-        if any(_angle_deg(R, c) < gap_deg for c in chosen):
-            continue
-        chosen.append(R)
         a, e, th = (float(x) for x in cache.angles[ri])
         vp = Viewpoint(a, e, th, float(dists[ki]), u, v, float(K[0, 0]))
-        out.append(Proposal(pascal3d.to_cam_from_obj(vp, K), float(flat[best]), ri, ki, (u, v)))
+        yield Proposal(pascal3d.to_cam_from_obj(vp, K), float(flat[best]), ri, ki, (u, v), li)
+
+
+def distinct_rotations(proposals: Iterable[Proposal], k: int, gap_deg: float) -> list[Proposal]:
+    """The first k of `proposals` (best first) whose rotations are at least gap_deg apart, so
+    that the fine stage gets distinct starts."""
+    out: list[Proposal] = []
+    for p in proposals:
+        R = p.cam_from_obj[:3, :3]
+        if any(_angle_deg(R, q.cam_from_obj[:3, :3]) < gap_deg for q in out):
+            continue
+        out.append(p)
         if len(out) == k:
             break
     return out
@@ -187,10 +209,17 @@ def propose(
         top += [li for li in extra if li not in top][: config.min_peaks - len(top)]
     out = []
     for li in top[: config.max_peaks]:
-        out += _proposals_at(
-            scores, li, cache, scorer.locations, K, W, config.per_peak, config.min_rotation_gap_deg
-        )
+        out += _select_at(scores, li, cache, scorer.locations, K, W, config)
     return out
+
+
+def _select_at(scores, li, cache, locations, K, W, config: CoarseConfig) -> list[Proposal]:
+    """At location li: the per_peak best distinct rotations, or (rerank_candidates > 0) the
+    rerank_candidates best hypotheses for the estimator to render and choose from."""
+    ranked = _proposals_at(scores, li, cache, locations, K, W)
+    if config.rerank_candidates:
+        return list(itertools.islice(ranked, config.rerank_candidates))
+    return distinct_rotations(ranked, config.per_peak, config.min_rotation_gap_deg)
 
 
 def propose_at(
@@ -200,11 +229,16 @@ def propose_at(
     cache: PoseCache,
     K: np.ndarray,
     locations: np.ndarray,
+    config: CoarseConfig = CoarseConfig(),
 ) -> list[Proposal]:
-    """One proposal per given location (L, 2) pixel of the object origin: the best rotation
-    and distance there (box initialisation: the location is a 2D box's centre)."""
+    """Proposals at given locations (L, 2), pixels of the object origin (box initialisation:
+    the location is a 2D box's centre): at each, what a peak of the generative search gives
+    (the best `config.per_peak` distinct rotations, or the candidates to rerank), so that
+    both initialisations give the fine stage the same starts per object."""
     C, H, W = feature_map.shape
     scorer = GridScorer(cache, (H, W), locations)
     scores = scorer(feature_map, vertex_features, clutter)
-    return [_proposals_at(scores, li, cache, scorer.locations, K, W, 1, 0.0)[0]
-            for li in range(len(locations))]  # fmt: skip
+    out = []
+    for li in range(len(locations)):
+        out += _select_at(scores, li, cache, scorer.locations, K, W, config)
+    return out

@@ -23,9 +23,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from infer.coarse import CoarseConfig, GridScorer, Proposal, propose
+from infer.coarse import CoarseConfig, GridScorer, Proposal, distinct_rotations, propose
 from infer.grid import GridConfig, PoseCache, build_cache, fov_bucket
-from infer.refine import ImageScores, RefineConfig, object_scores, refine
+from infer.refine import (
+    ImageScores,
+    RefineConfig,
+    object_scores,
+    refine,
+    render_and_compare_loss,
+)
 from posecore.cuboid import CuboidMesh
 from posecore.diff import transform_points
 
@@ -115,6 +121,44 @@ def _masks_and_scores(
     clutter = scores.clutter_score.reshape(1, H, W).to(score.dtype)
     mask = (score > clutter) & (score > 0)
     return score, mask
+
+
+def rerank(
+    props: list[Proposal],
+    scores: ImageScores,
+    model: CategoryModel,
+    K: torch.Tensor,
+    config: CoarseConfig,
+) -> list[Proposal]:
+    """The candidates of each peak (Proposal.peak) rendered at their grid pose and ordered by
+    config.rerank_by (the render-and-compare loss, lowest first, or the evidence, highest
+    first); then the per_peak best distinct rotations of each peak, peaks in their order.
+
+    Why: the coarse score is a mean over the visible vertices, so under occlusion a small
+    hypothesis inside the visible part (all its vertices on the object) outscores the true
+    size (most vertices on the occluder); rendering counts the pixels each one explains.
+    """
+    if not props:
+        return props
+    poses = torch.as_tensor(np.stack([p.cam_from_obj for p in props]), dtype=K.dtype)
+    with torch.no_grad():
+        if config.rerank_by == "loss":
+            verts = torch.as_tensor(model.mesh.vertices, dtype=K.dtype)
+            vc = transform_points(poses[:, :3, :3], poses[:, :3, 3], verts)
+            key = render_and_compare_loss(scores, vc, torch.as_tensor(model.mesh.faces), K)
+        else:
+            score, _ = _masks_and_scores(scores, model, poses, K)
+            clutter = scores.clutter_score.reshape(1, *scores.size).to(score.dtype)
+            key = -torch.nansum((score - clutter).reshape(len(props), -1), dim=1)
+    groups: dict[int, list[int]] = {}
+    for i, p in enumerate(props):
+        groups.setdefault(p.peak, []).append(i)
+    out: list[Proposal] = []
+    for ids in groups.values():
+        ordered = sorted(ids, key=lambda i: float(key[i]))
+        out += distinct_rotations([props[i] for i in ordered], config.per_peak,
+                                  config.min_rotation_gap_deg)  # fmt: skip
+    return out
 
 
 @dataclass
@@ -238,6 +282,8 @@ def estimate(
                                  min_peaks=config.coarse.min_peaks if not found else 0)  # fmt: skip
                 props = propose(feature_map, model.vertex_features, model.clutter, cache, K,
                                 coarse, scorer=scorer, explained=explained)  # fmt: skip
+            if config.coarse.rerank_candidates:
+                props = rerank(props, scores[model.name], model, Kt, config.coarse)
             new += [_Hypothesis(model, scores[model.name], torch.tensor(p.cam_from_obj,
                     dtype=feature_map.dtype), p.score, float("inf")) for p in props]  # fmt: skip
         if not new:

@@ -144,8 +144,9 @@ class Predictor:
                 v = (y + (bh - 1) / 2) * prep.scale + prep.offset[1]
                 centres.append(((u + 0.5) / stride - 0.5, (v + 0.5) / stride - 0.5))
             cache, _ = m.scorer(prep.K_feat, tuple(prep.feature_map.shape[1:]))
+            coarse = replace(self.estimate_config.coarse, grid=m.grid)
             out[m.name] = propose_at(prep.feature_map, m.vertex_features, m.clutter, cache,
-                                     prep.K_feat, np.array(centres))  # fmt: skip
+                                     prep.K_feat, np.array(centres), coarse)  # fmt: skip
         return out
 
     def predict(

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from infer import grid as grid_module
-from infer.coarse import GridScorer, peaks
+from infer.coarse import CoarseConfig, GridScorer, peaks
 from infer.estimate import CategoryModel, EstimateConfig, compete, estimate
 from infer.grid import GridConfig, build_cache
 from infer.preview import smooth_vertex_features, synthetic_feature_map
@@ -89,12 +89,13 @@ def test_competition_gives_overlap_to_the_stronger():
     assert out[0].sum() == 12 and out[1].sum() == 4  # object 0 wins the shared columns 1-2
 
 
-def _closed_loop(mesh, vfeat, vps, occlude, multi_object=True):
+def _closed_loop(mesh, vfeat, vps, occlude, multi_object=True, coarse=None):
     rng = np.random.default_rng(7)
     gts = [pascal3d.to_cam_from_obj(vp, K) for vp in vps]
     fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, gts, K, (H, W), rng, 0.06, occlude)
     model = CategoryModel("car", mesh, vfeat, clutter, GridConfig())
-    ests = estimate(fmap, K, [model], EstimateConfig(multi_object=multi_object))
+    config = EstimateConfig(coarse or CoarseConfig(), multi_object=multi_object)
+    ests = estimate(fmap, K, [model], config)
     errs = []
     for g in gts:
         best = min(ests, key=lambda e: np.linalg.norm(e.cam_from_obj[:3, 3] - g[:3, 3]))
@@ -109,6 +110,78 @@ def test_closed_loop_one_object_with_occluder(mesh, vfeat):
     _, errs = _closed_loop(mesh, vfeat, [vp], occlude=0.25)
     ((rot, dist),) = errs
     assert rot < 5.0 and dist < 0.02, errs
+
+
+def test_closed_loop_with_reranked_proposals(mesh, vfeat):
+    vp = Viewpoint(2.2, 0.25, 0.05, 26.0, 30.0, 21.0, 375.0)
+    for by in ("loss", "evidence"):
+        coarse = CoarseConfig(rerank_candidates=24, rerank_by=by)
+        _, errs = _closed_loop(mesh, vfeat, [vp], occlude=0.25, coarse=coarse)
+        ((rot, dist),) = errs
+        assert rot < 5.0 and dist < 0.02, (by, errs)
+
+
+def test_rerank_orders_each_peak_by_the_rendered_loss(mesh, vfeat):
+    """Candidates at two locations (as from two boxes): rerank keeps, per location and in
+    location order, per_peak rotations >= the gap apart, the first being the candidate of
+    lowest render-and-compare loss (computed here directly), and none of the others better
+    than a candidate it skipped unless too close in rotation to one kept."""
+    from infer.coarse import propose_at
+    from infer.estimate import rerank
+    from infer.refine import ImageScores, render_and_compare_loss
+
+    rng = np.random.default_rng(5)
+    gt = pascal3d.to_cam_from_obj(Viewpoint(1.0, 0.2, 0.0, 26.0, 25.0, 20.0, 375.0), K)
+    fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, [gt], K, (H, W), rng, 0.06, 0.0)
+    model = CategoryModel("car", mesh, vfeat, clutter, SMALL_GRID)
+    cache, _ = model.scorer(K, (H, W))
+    cfg = CoarseConfig(grid=SMALL_GRID, per_peak=3, rerank_candidates=12, min_rotation_gap_deg=40)
+    cands = propose_at(fmap, vfeat, clutter, cache, K, np.array([[25.0, 20.0], [10.0, 8.0]]), cfg)
+    assert len(cands) == 24 and [c.peak for c in cands] == [0] * 12 + [1] * 12
+    scores = ImageScores.compute(fmap, vfeat, clutter)
+    Kt = torch.as_tensor(K, dtype=fmap.dtype)
+    kept = rerank(cands, scores, model, Kt, cfg)
+    assert [p.peak for p in kept] == [0, 0, 0, 1, 1, 1]
+
+    def loss(p):
+        T = torch.as_tensor(p.cam_from_obj, dtype=fmap.dtype)[None]
+        vc = transform_points(T[:, :3, :3], T[:, :3, 3], torch.as_tensor(mesh.vertices).float())
+        return float(render_and_compare_loss(scores, vc, torch.as_tensor(mesh.faces), Kt)[0])
+
+    for peak in (0, 1):
+        group = [c for c in cands if c.peak == peak]
+        mine = [p for p in kept if p.peak == peak]
+        assert loss(mine[0]) == pytest.approx(min(loss(c) for c in group), abs=1e-6)
+        losses = [loss(p) for p in mine]
+        assert losses == sorted(losses)
+        for i, a in enumerate(mine):
+            for b in mine[i + 1 :]:
+                assert _angle(a, b) >= 40.0
+        # a candidate better than the last kept one was skipped only for being too close
+        kept_ids = {(p.rotation_index, p.distance_index) for p in mine}
+        for c in group:
+            if (c.rotation_index, c.distance_index) not in kept_ids and loss(c) < losses[-1]:
+                assert min(_angle(c, m) for m in mine if loss(m) <= loss(c)) < 40.0
+
+
+def _angle(a, b) -> float:
+    Ra, Rb = a.cam_from_obj[:3, :3], b.cam_from_obj[:3, :3]
+    return math.degrees(float(metrics.rotation_error(Ra, Rb)))
+
+
+def test_box_initialisation_gives_per_peak_distinct_rotations(mesh, vfeat):
+    from infer.coarse import propose_at
+
+    rng = np.random.default_rng(2)
+    gt = pascal3d.to_cam_from_obj(Viewpoint(1.0, 0.2, 0.0, 26.0, 25.0, 20.0, 375.0), K)
+    fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, [gt], K, (H, W), rng, 0.06, 0.0)
+    model = CategoryModel("car", mesh, vfeat, clutter, SMALL_GRID)
+    cache, _ = model.scorer(K, (H, W))
+    cfg = CoarseConfig(grid=SMALL_GRID, per_peak=2, min_rotation_gap_deg=45)
+    props = propose_at(fmap, vfeat, clutter, cache, K, np.array([[25.0, 20.0]]), cfg)
+    assert len(props) == 2 and props[0].score >= props[1].score
+    assert _angle(props[0], props[1]) >= 45.0
+    assert props[0].location == (25.0, 20.0)
 
 
 def test_closed_loop_two_overlapping_objects(mesh, vfeat):
