@@ -3,13 +3,17 @@
 Nothing is rendered per image: with the cached vertex offsets and visibility of every
 (rotation, distance) (infer.grid), a hypothesis at location l scores
 
-    score(r, k, l) = mean over vertices visible at (r, k) of  f(l + o_v) . C_v - f(l + o_v) . b
+    margin(r, k, l) = mean over vertices visible at (r, k) of  f(l + o_v) . C_v - f(l + o_v) . b
+    evidence(r, k, l) = area(r, k) / (H W) * margin(r, k, l)
 
-(the mean margin of the vertex features over the clutter model at the vertices' pixels; a
-vertex falling off the map contributes 0). Normalised by the visible-vertex count, so one
-threshold serves every mesh. The 2D locations are searched first (max over rotation and
-distance), local maxima in a window of locations are kept above the threshold, then the best
-rotation and distance at each peak make a proposal.
+(the mean margin of the vertex features over the clutter model at the vertices' pixels, a
+vertex falling off the map contributing 0; area the silhouette's, the convex hull of the
+cuboid's projected vertices). The evidence, the default, samples the confidence rule's sum
+over the silhouette of (object - clutter) score, so that the true size beats a small
+hypothesis inside the object. The 2D locations are searched first (max over rotation and
+distance), local maxima in a window of locations are kept when the mean margin of their best
+hypothesis clears the threshold (one threshold for every mesh), then the best rotations and
+distances at each peak make proposals.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import itertools
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -30,7 +35,16 @@ from posecore.pascal3d import Viewpoint
 @dataclass(frozen=True)
 class CoarseConfig:
     grid: GridConfig = GridConfig()
-    #: minimum mean margin over clutter for a peak to become a proposal
+    #: what ranks locations, rotations and distances, per hypothesis, sampled at its visible
+    #: vertices: "evidence" (default), the silhouette's area over the map's times the mean
+    #: margin over clutter, i.e. the confidence rule's sum over the silhouette of (object -
+    #: clutter) score; "margin", the mean margin alone (the reference's kind of score), which
+    #: favours small hypotheses inside an object (all their vertices on it) and put proposals
+    #: at 2.6 times the true distance (median, README "Results"); "gain", the area times the
+    #: mean max(margin, 0) (the fine stage's 1 - loss), which favours oversized ones (0.45).
+    objective: str = "evidence"
+    #: minimum mean margin over clutter (of the best hypothesis at a peak, whatever the
+    #: objective) for a peak to become a proposal
     threshold: float = 0.05
     #: non-maximum suppression window, in grid locations
     nms_window: int = 5
@@ -52,6 +66,10 @@ class CoarseConfig:
     rerank_by: str = "loss"
 
     def __post_init__(self) -> None:
+        if self.objective not in ("margin", "gain", "evidence"):
+            raise ValueError(
+                f"objective: expected 'margin', 'gain' or 'evidence', got {self.objective!r}"
+            )
         if self.rerank_by not in ("loss", "evidence"):
             raise ValueError(f"rerank_by: expected 'loss' or 'evidence', got {self.rerank_by!r}")
         if self.rerank_candidates < 0:
@@ -94,6 +112,12 @@ class GridScorer:
         offs = offs.reshape(P, V, 2)
         vis = cache.visible.reshape(P, V)
         self.counts = torch.as_tensor(np.maximum(vis.sum(1), 1), dtype=torch.float32)
+        # The cuboid is convex: its silhouette is the convex hull of its projected vertices.
+        hull_px = [
+            cv2.contourArea(cv2.convexHull(o.astype(np.float32)))
+            for o in cache.offsets.reshape(P, V, 2) * W
+        ]
+        self.area_fraction = torch.as_tensor(np.array(hull_px) / (H * W), dtype=torch.float32)
         base = (self.locations[:, 1] + pad) * self.Wp + (self.locations[:, 0] + pad)
         b0 = int(base.min())
         self.shifts = (base - b0).tolist()  # per location, >= 0 and < Hp * Wp
@@ -113,8 +137,12 @@ class GridScorer:
         vertex_features: torch.Tensor,
         clutter: torch.Tensor,
         explained: torch.Tensor | None = None,
+        objective: str = "margin",
     ) -> torch.Tensor:
-        """Scores (R, D, L) for feature_map (C, H, W), vertex_features (V, C), clutter (C,).
+        """Scores (R, D, L) for feature_map (C, H, W), vertex_features (V, C), clutter (C,):
+        per hypothesis the mean margin over clutter of its visible vertices ("margin"), that
+        times its silhouette's fraction of the map ("evidence"), or the area fraction times
+        their mean max(margin, 0) ("gain"); see CoarseConfig.objective.
 
         explained: optional (H, W) bool of pixels already explained by found objects; their
         margins are set to 0 (neutral) so that further objects can emerge beside and behind.
@@ -126,6 +154,8 @@ class GridScorer:
         margins = vertex_features.float() @ f - (clutter.float() @ f)[None, :]
         if explained is not None:
             margins = margins * (~explained.reshape(1, H * W)).float()
+        if objective == "gain":
+            margins = margins.clamp(min=0.0)
         p = self.pad
         flat = F.pad(margins.reshape(-1, H, W), (p, p, p, p)).reshape(-1)
         flat = torch.cat([flat, torch.zeros(self.Hp * self.Wp)])
@@ -133,6 +163,8 @@ class GridScorer:
         for li, shift in enumerate(self.shifts):
             out[li] = F.embedding_bag(self.start, flat[shift:, None], mode="sum")[:, 0]
         out = out.T / self.counts[:, None]
+        if objective in ("gain", "evidence"):
+            out = out * self.area_fraction[:, None]
         return out.reshape(self.n_r, self.n_d, len(self.shifts))
 
 
@@ -200,13 +232,18 @@ def propose(
     C, H, W = feature_map.shape
     if scorer is None:
         scorer = GridScorer(cache, (H, W), config.grid.location_pixels(H, W))
-    scores = scorer(feature_map, vertex_features, clutter, explained)  # (R, D, L)
-    loc_map = scores.reshape(-1, scores.shape[2]).max(dim=0).values.numpy()
+    scores = scorer(feature_map, vertex_features, clutter, explained, config.objective)
+    flat = scores.reshape(-1, scores.shape[2])  # (R * D, L)
+    loc_map, best = flat.max(dim=0)
     nx, ny = config.grid.locations
-    top = peaks(loc_map.reshape(ny, nx), config.nms_window, config.threshold)
-    if len(top) < config.min_peaks:
-        extra = peaks(loc_map.reshape(ny, nx), config.nms_window, -np.inf)
-        top += [li for li in extra if li not in top][: config.min_peaks - len(top)]
+    top = peaks(loc_map.numpy().reshape(ny, nx), config.nms_window, -np.inf)
+    # the threshold is on the mean margin of each peak's best hypothesis
+    support = loc_map if config.objective == "margin" else (
+        scorer(feature_map, vertex_features, clutter, explained).reshape(flat.shape)
+        .gather(0, best[None])[0]
+    )  # fmt: skip
+    above = [li for li in top if float(support[li]) > config.threshold]
+    top = above + [li for li in top if li not in above][: max(0, config.min_peaks - len(above))]
     out = []
     for li in top[: config.max_peaks]:
         out += _select_at(scores, li, cache, scorer.locations, K, W, config)
@@ -237,7 +274,7 @@ def propose_at(
     both initialisations give the fine stage the same starts per object."""
     C, H, W = feature_map.shape
     scorer = GridScorer(cache, (H, W), locations)
-    scores = scorer(feature_map, vertex_features, clutter)
+    scores = scorer(feature_map, vertex_features, clutter, objective=config.objective)
     out = []
     for li in range(len(locations)):
         out += _select_at(scores, li, cache, scorer.locations, K, W, config)
