@@ -7,7 +7,8 @@ a `c2f infer` + `c2f eval` run; prints one JSON line with the per-level figures.
         [--variants generative,boxes,no_multi,...] [--max-images N]
 
 Variants (VARIANTS): generative, boxes, no_multi, paper_confidence (the reference's confidence
-rule), training_canvas (images fitted into the training canvas instead of image_scale),
+rule), margin_objective (the coarse grid ranked by the mean margin alone), training_canvas
+(images fitted into the training canvas instead of image_scale),
 grid_6x2x2 / grid_12x3x3 / grid_18x6x6 (rotations), loc_3x3x3 / loc_9x9x9 / loc_12x12x12
 (locations x distances), each over the base config (default configs/infer/fast.yaml).
 """
@@ -32,6 +33,7 @@ VARIANTS: dict[str, tuple[list[str], dict]] = {
     "boxes": (["--init", "boxes"], {}),
     "no_multi": (["--no-multi-object"], {}),
     "paper_confidence": ([], {"estimate": {"confidence": "paper"}}),
+    "margin_objective": ([], {"coarse": {"objective": "margin"}}),
     "training_canvas": ([], {"image_scale": None}),
     "grid_6x2x2": ([], {"grid": {"azimuths": 6, "elevations": 2, "thetas": 2}}),
     "grid_12x3x3": ([], {"grid": {"azimuths": 12, "elevations": 3, "thetas": 3}}),

@@ -70,6 +70,32 @@ def test_cache_scores_equal_a_direct_projection(mesh, vfeat, tmp_path):
         assert float(scores[r, k, li]) == pytest.approx(total / max(1, vis.sum()), abs=1e-4)
 
 
+def test_evidence_objective_is_the_silhouette_area_times_the_margin(mesh, vfeat, tmp_path):
+    """evidence = margin x area fraction, the area being the rendered silhouette's (checked
+    against the rasterizer for a few grid poses, on-axis at the cache's camera)."""
+    from posecore.diff import rasterize
+
+    rng = np.random.default_rng(1)
+    cache = build_cache(mesh, SMALL_GRID, K, W, tmp_path)
+    gt = pascal3d.to_cam_from_obj(Viewpoint(0.7, 0.3, 0.0, 25.0, 28.0, 20.0, 375.0), K)
+    fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, gt, K, (H, W), rng, 0.06, 0.0)
+    scorer = GridScorer(cache, (H, W), SMALL_GRID.location_pixels(H, W))
+    margin = scorer(fmap, vfeat, clutter, objective="margin")
+    evidence = scorer(fmap, vfeat, clutter, objective="evidence")
+    area = scorer.area_fraction.reshape(margin.shape[0], margin.shape[1], 1)
+    torch.testing.assert_close(evidence, margin * area)
+    f = cache.fx_over_w * W
+    big = torch.tensor([[f, 0, 2 * W], [0, f, 2 * W], [0, 0, 1]], dtype=torch.float64)
+    dists = cache.distances(f, W)
+    for r, k in [(0, 0), (5, 2), (11, 4), (3, 1)]:
+        R = torch.tensor(pascal3d.rotation_from_angles(*cache.angles[r]))[None]
+        t = torch.tensor([[0.0, 0.0, dists[k]]], dtype=torch.float64)
+        vc = transform_points(R, t, torch.tensor(mesh.vertices))
+        frag = rasterize(vc, torch.tensor(mesh.faces), big, (4 * W, 4 * W))
+        pixels = int(frag.mask.sum())
+        assert float(area[r, k, 0]) * H * W == pytest.approx(pixels, rel=0.08, abs=6)
+
+
 def test_peaks_window_and_threshold():
     m = np.zeros((9, 9))
     m[2, 2], m[2, 3], m[7, 7] = 1.0, 0.9, 0.5
@@ -108,6 +134,14 @@ def _closed_loop(mesh, vfeat, vps, occlude, multi_object=True, coarse=None):
 def test_closed_loop_one_object_with_occluder(mesh, vfeat):
     vp = Viewpoint(2.2, 0.25, 0.05, 26.0, 30.0, 21.0, 375.0)
     _, errs = _closed_loop(mesh, vfeat, [vp], occlude=0.25)
+    ((rot, dist),) = errs
+    assert rot < 5.0 and dist < 0.02, errs
+
+
+def test_closed_loop_with_the_margin_objective(mesh, vfeat):
+    vp = Viewpoint(2.2, 0.25, 0.05, 26.0, 30.0, 21.0, 375.0)
+    coarse = CoarseConfig(objective="margin")
+    _, errs = _closed_loop(mesh, vfeat, [vp], occlude=0.25, coarse=coarse)
     ((rot, dist),) = errs
     assert rot < 5.0 and dist < 0.02, errs
 
