@@ -238,10 +238,13 @@ def propose(
     nx, ny = config.grid.locations
     top = peaks(loc_map.numpy().reshape(ny, nx), config.nms_window, -np.inf)
     # the threshold is on the mean margin of each peak's best hypothesis
-    support = loc_map if config.objective == "margin" else (
-        scorer(feature_map, vertex_features, clutter, explained).reshape(flat.shape)
-        .gather(0, best[None])[0]
-    )  # fmt: skip
+    if config.objective == "margin":
+        support = loc_map
+    elif config.objective == "evidence":  # evidence = margin x area: no second pass
+        support = loc_map / scorer.area_fraction.clamp(min=1e-12)[best]
+    else:
+        margin = scorer(feature_map, vertex_features, clutter, explained).reshape(flat.shape)
+        support = margin.gather(0, best[None])[0]
     above = [li for li in top if float(support[li]) > config.threshold]
     top = above + [li for li in top if li not in above][: max(0, config.min_peaks - len(above))]
     out = []

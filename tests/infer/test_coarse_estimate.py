@@ -96,6 +96,24 @@ def test_evidence_objective_is_the_silhouette_area_times_the_margin(mesh, vfeat,
         assert float(area[r, k, 0]) * H * W == pytest.approx(pixels, rel=0.08, abs=6)
 
 
+def test_threshold_applies_to_the_margin_of_the_best_evidence_hypothesis(mesh, vfeat, tmp_path):
+    from infer.coarse import propose
+
+    rng = np.random.default_rng(4)
+    cache = build_cache(mesh, SMALL_GRID, K, W, tmp_path)
+    gt = pascal3d.to_cam_from_obj(Viewpoint(0.7, 0.3, 0.0, 25.0, 28.0, 20.0, 375.0), K)
+    fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, gt, K, (H, W), rng, 0.06, 0.0)
+    scorer = GridScorer(cache, (H, W), SMALL_GRID.location_pixels(H, W))
+    evidence = scorer(fmap, vfeat, clutter, objective="evidence").reshape(-1, 81)
+    margin = scorer(fmap, vfeat, clutter, objective="margin").reshape(-1, 81)
+    top = int(evidence.max(0).values.argmax())
+    m_star = float(margin[int(evidence[:, top].argmax()), top])
+    for threshold, expected in ((m_star - 1e-4, True), (m_star + 1e-4, False)):
+        cfg = CoarseConfig(grid=SMALL_GRID, threshold=threshold, min_peaks=0)
+        props = propose(fmap, vfeat, clutter, cache, K, cfg, scorer=scorer)
+        assert (top in {p.peak for p in props}) == expected, (threshold, m_star)
+
+
 def test_peaks_window_and_threshold():
     m = np.zeros((9, 9))
     m[2, 2], m[2, 3], m[7, 7] = 1.0, 0.9, 0.5
