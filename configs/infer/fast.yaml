@@ -10,10 +10,7 @@ grid:
   distances: 7
 coarse:
   max_peaks: 4
-  # three distinct rotations per peak (and per box with --init boxes): on 40 scenes per level
-  # with a 2000-step model, L0-L3 0.985/0.855/0.683/0.559 -> 1.000/0.871/0.700/0.588 at the
-  # same time (README, "Results")
-  per_peak: 3
+  per_peak: 2
 refine:
   steps: 150
   milestones: [60, 110]
