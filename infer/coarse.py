@@ -22,7 +22,6 @@ import itertools
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -58,8 +57,8 @@ class CoarseConfig:
     min_rotation_gap_deg: float = 45.0
     #: 0: the per_peak rotations at a peak are the best by coarse score. n > 0: the n best
     #: grid hypotheses at each peak are rendered and the per_peak rotations taken in the
-    #: order of `rerank_by` (infer.estimate), which corrects the coarse score's bias towards
-    #: small hypotheses inside the visible part of an occluded object (README, Results).
+    #: order of `rerank_by` (infer.estimate): a rendered check of the coarse score, measured
+    #: only with the margin objective (README, "Commands").
     rerank_candidates: int = 0
     #: "loss": the fine stage's render-and-compare loss; "evidence": the confidence rule's
     #: sum over the silhouette of (object - clutter) score
@@ -112,12 +111,9 @@ class GridScorer:
         offs = offs.reshape(P, V, 2)
         vis = cache.visible.reshape(P, V)
         self.counts = torch.as_tensor(np.maximum(vis.sum(1), 1), dtype=torch.float32)
-        # The cuboid is convex: its silhouette is the convex hull of its projected vertices.
-        hull_px = [
-            cv2.contourArea(cv2.convexHull(o.astype(np.float32)))
-            for o in cache.offsets.reshape(P, V, 2) * W
-        ]
-        self.area_fraction = torch.as_tensor(np.array(hull_px) / (H * W), dtype=torch.float32)
+        # silhouette area over the map's, per pose (the evidence objective's factor)
+        area = cache.silhouette_areas.reshape(P) * W / H  # (width^2 units) * W^2 / (H W)
+        self.area_fraction = torch.as_tensor(area, dtype=torch.float32)
         base = (self.locations[:, 1] + pad) * self.Wp + (self.locations[:, 0] + pad)
         b0 = int(base.min())
         self.shifts = (base - b0).tolist()  # per location, >= 0 and < Hp * Wp

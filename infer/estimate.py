@@ -134,9 +134,8 @@ def rerank(
     config.rerank_by (the render-and-compare loss, lowest first, or the evidence, highest
     first); then the per_peak best distinct rotations of each peak, peaks in their order.
 
-    Why: the coarse score is a mean over the visible vertices, so under occlusion a small
-    hypothesis inside the visible part (all its vertices on the object) outscores the true
-    size (most vertices on the occluder); rendering counts the pixels each one explains.
+    Why: the coarse score samples the map at the vertices only (with the margin objective
+    it favoured small hypotheses inside the object); rendering counts every pixel.
     """
     if not props:
         return props
@@ -147,9 +146,7 @@ def rerank(
             vc = transform_points(poses[:, :3, :3], poses[:, :3, 3], verts)
             key = render_and_compare_loss(scores, vc, torch.as_tensor(model.mesh.faces), K)
         else:
-            score, _ = _masks_and_scores(scores, model, poses, K)
-            clutter = scores.clutter_score.reshape(1, *scores.size).to(score.dtype)
-            key = -torch.nansum((score - clutter).reshape(len(props), -1), dim=1)
+            key = -_evidence(_masks_and_scores(scores, model, poses, K)[0], scores)
     groups: dict[int, list[int]] = {}
     for i, p in enumerate(props):
         groups.setdefault(p.peak, []).append(i)
@@ -241,8 +238,14 @@ def _confidence(h: _Hypothesis, winning: torch.Tensor, rule: str) -> float:
     """A hypothesis' confidence from its score map (H, W) and winning pixels (H, W) bool."""
     if rule == "paper":
         return float((torch.nan_to_num(h.score_map, nan=0.0) * winning).sum())
-    clutter = h.scores.clutter_score.reshape(h.score_map.shape).to(h.score_map.dtype)
-    return float(torch.nansum(h.score_map - clutter))
+    return float(_evidence(h.score_map[None], h.scores)[0])
+
+
+def _evidence(score_maps: torch.Tensor, scores: ImageScores) -> torch.Tensor:
+    """(B,) the sum over each silhouette of (object - clutter) score, from object score maps
+    (B, H, W) that are NaN where the hypothesis is not rendered."""
+    clutter = scores.clutter_score.reshape(1, *scores.size).to(score_maps.dtype)
+    return torch.nansum((score_maps - clutter).flatten(1), dim=1)
 
 
 def estimate(

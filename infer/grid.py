@@ -11,6 +11,7 @@ is then a shift of those offsets. Cached on disk, keyed by a hash of everything 
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -18,6 +19,7 @@ import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 
@@ -93,6 +95,16 @@ class PoseCache:
     def distances(self, fx: float, width: int) -> np.ndarray:
         """(D,) object distances of the apparent sizes for a map of `width` with focal fx."""
         return fx * self.diameter / (self.sizes * width)
+
+    @functools.cached_property
+    def silhouette_areas(self) -> np.ndarray:
+        """(R, D) silhouette area of each grid pose, in units of the map width squared: the
+        cuboid is convex, so its silhouette is the convex hull of its projected vertices.
+        Computed once per cache (about 0.1 s for the paper grid), not per image."""
+        R, D, V, _ = self.offsets.shape
+        flat = self.offsets.reshape(R * D, V, 2).astype(np.float32)
+        areas = [cv2.contourArea(cv2.convexHull(o)) for o in flat]
+        return np.asarray(areas, dtype=np.float64).reshape(R, D)
 
 
 #: relative width of the field-of-view buckets sharing one cache (perspective changes little)
