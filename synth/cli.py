@@ -49,7 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--occlusion-level", choices=["0", "1", "2", "3", "mixed", "none"], help="overrides"
     )
-    ap.add_argument("--shard", type=_shard, default=(0, 1), help="I/N: render scenes i % N == I")
+    ap.add_argument("--shard", type=_shard, default=(0, 1), help="I/N: render scenes i %% N == I")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     return ap
 

@@ -45,3 +45,17 @@ def test_every_target_resolves():
 def test_console_script_runs():
     out = subprocess.run([sys.executable, "-m", "c2f", "--version"], capture_output=True, text=True)
     assert out.returncode == 0 and "c2f-pose" in out.stdout
+
+
+def test_every_subcommand_help_renders(capsys):
+    # argparse formats help strings with %-interpolation: a stray "%" crashes --help only
+    for name, (target, _) in cli.COMMANDS.items():
+        if not target:
+            continue
+        try:
+            code = cli.main([name, "--help"])
+        except SystemExit as exc:
+            code = exc.code
+        out = capsys.readouterr().out
+        assert code == 0, name
+        assert "usage:" in out, name
