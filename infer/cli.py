@@ -4,6 +4,7 @@
               [--config configs/infer/X.yaml] [--viz DIR] [--device cpu|cuda]
               [--init generative|boxes] [--boxes FILE] [--no-multi-object]
               [--split S] [--K fx,fy,cx,cy] [--bop-csv PATH] [--max-images N]
+              [--trace TRACE.json]
 
 --input is a dataset folder (dataset.json: every image of the split(s), with its K and, for
 --viz and --init boxes, its ground truth), a folder of images, or one image (then the camera
@@ -11,7 +12,8 @@ is --K, default the PASCAL3D+ convention f = 3000 px at the image centre).
 --init boxes starts from 2D boxes instead of generative proposals (the paper's detector
 ablation): the ground truth's visible boxes of the dataset (an oracle detector), or --boxes, a
 JSON {"image key": {"category": [[x, y, w, h], ...]}} with keys "split/scene_id/im_id" or
-image file names.
+image file names. --trace records every hypothesis' path through the estimator (proposed,
+refined, dropped as a duplicate, final) for `c2f eval --trace`.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ import yaml
 
 from infer import predictions as preds
 from infer.coarse import CoarseConfig
-from infer.estimate import EstimateConfig
+from infer.estimate import EstimateConfig, Trace
 from infer.grid import GridConfig
 from infer.predictor import InferConfig
 from infer.refine import RefineConfig
@@ -148,6 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--K", help="fx,fy,cx,cy for plain images")
     ap.add_argument("--bop-csv", help="also write the BOP results CSV here")
     ap.add_argument("--max-images", type=int, help="stop after N images")
+    ap.add_argument("--trace", help="also write every hypothesis' path (c2f eval --trace)")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     from tqdm import tqdm
@@ -174,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.init == "boxes" and box_file is None and info is None:
         print("c2f infer: --init boxes needs --boxes FILE or a dataset --input", file=sys.stderr)
         return 2
-    out_images, failed = [], 0
+    out_images, failed, traces = [], 0, []
     cuboids = {m.name: (m.mesh.lower, m.mesh.upper) for m in predictor.models}
     bar = tqdm(items, desc="images", unit="img", disable=args.quiet)
     for key, path, K, sp, sid, im_id, frame in bar:
@@ -189,7 +192,8 @@ def main(argv: list[str] | None = None) -> int:
                     if box_file
                     else _gt_boxes(frame, info)
                 )
-            ests, timing = predictor.predict(rgb, K, boxes, multi_object=not args.no_multi_object)
+            trace = Trace() if args.trace else None
+            ests, timing = predictor.predict(rgb, K, boxes, not args.no_multi_object, trace)
         except (RecordError, ValueError) as exc:
             warnings.warn(f"{path}: skipped ({exc})", stacklevel=1)
             failed += 1
@@ -204,6 +208,9 @@ def main(argv: list[str] | None = None) -> int:
             objs.append(preds.PredictedObject(e.category, e.score, e.cam_from_obj, vp))
         total = timing["features"] + timing["estimate"]
         out_images.append(preds.ImagePrediction(sp, sid, im_id, str(path), total, objs))
+        if trace is not None:
+            traces.append({"split": sp, "scene_id": sid, "im_id": im_id, "image": str(path),
+                           "events": trace.events})  # fmt: skip
         if args.viz:
             from infer.viz import write_overlay
 
@@ -219,6 +226,10 @@ def main(argv: list[str] | None = None) -> int:
                           predictor.models, gt)  # fmt: skip
         bar.set_postfix(objects=len(objs), s=f"{total:.1f}")
     preds.write(args.out, out_images, str(args.checkpoint), predictor.categories)
+    if args.trace:
+        from infer.trace import write_trace
+
+        write_trace(args.trace, traces, str(args.checkpoint))
     if args.bop_csv:
         obj_ids = {}
         if info is not None:

@@ -63,6 +63,10 @@ class CoarseConfig:
     #: "loss": the fine stage's render-and-compare loss; "evidence": the confidence rule's
     #: sum over the silhouette of (object - clutter) score
     rerank_by: str = "loss"
+    #: what orders the rotations at a peak (or box), each at its best distance by the
+    #: objective: "objective" (the objective itself) or "margin" (the mean margin of the
+    #: visible vertices, which judges the match of the features without the size)
+    rotations_by: str = "objective"
 
     def __post_init__(self) -> None:
         if self.objective not in ("margin", "gain", "evidence"):
@@ -71,6 +75,12 @@ class CoarseConfig:
             )
         if self.rerank_by not in ("loss", "evidence"):
             raise ValueError(f"rerank_by: expected 'loss' or 'evidence', got {self.rerank_by!r}")
+        if self.rotations_by not in ("objective", "margin"):
+            raise ValueError(
+                f"rotations_by: expected 'objective' or 'margin', got {self.rotations_by!r}"
+            )
+        if self.rotations_by == "margin" and self.objective == "gain":
+            raise ValueError("rotations_by 'margin' needs objective 'evidence' or 'margin'")
         if self.rerank_candidates < 0:
             raise ValueError(f"rerank_candidates: expected >= 0, got {self.rerank_candidates}")
 
@@ -175,15 +185,26 @@ def peaks(location_scores: np.ndarray, window: int, threshold: float) -> list[in
 
 
 def _proposals_at(
-    scores_rd: torch.Tensor, li: int, cache: PoseCache, locations, K, W
+    scores_rd: torch.Tensor, li: int, cache: PoseCache, locations, K, W,
+    rotation_key: torch.Tensor | None = None,
 ) -> Iterator[Proposal]:
     """The (rotation, distance) hypotheses at location li of scores (R, D, L), best first, as
-    Proposals tagged with li as their peak (made lazily: callers take a few)."""
+    Proposals tagged with li as their peak (made lazily: callers take a few).
+
+    rotation_key: optional (R, D, L) scores that rank the rotations instead (each rotation at
+    its best distance by scores_rd): e.g. the mean margin, while the evidence picks the size.
+    """  # fmt: skip
     n_d = scores_rd.shape[1]
     flat = scores_rd[:, :, li].reshape(-1)
     u, v = (float(x) for x in locations[li])
     dists = cache.distances(K[0, 0], W)
-    for best in torch.argsort(flat, descending=True).tolist():
+    if rotation_key is None:
+        order = torch.argsort(flat, descending=True).tolist()
+    else:
+        best_d = scores_rd[:, :, li].argmax(dim=1)  # (R,)
+        by_rot = rotation_key[:, :, li].max(dim=1).values  # (R,)
+        order = [int(r) * n_d + int(best_d[r]) for r in torch.argsort(by_rot, descending=True)]
+    for best in order:
         ri, ki = divmod(best, n_d)
         a, e, th = (float(x) for x in cache.angles[ri])
         vp = Viewpoint(a, e, th, float(dists[ki]), u, v, float(K[0, 0]))
@@ -245,14 +266,20 @@ def propose(
     top = above + [li for li in top if li not in above][: max(0, config.min_peaks - len(above))]
     out = []
     for li in top[: config.max_peaks]:
-        out += _select_at(scores, li, cache, scorer.locations, K, W, config)
+        out += _select_at(scores, li, cache, scorer, K, W, config)
     return out
 
 
-def _select_at(scores, li, cache, locations, K, W, config: CoarseConfig) -> list[Proposal]:
+def _select_at(
+    scores, li, cache, scorer: GridScorer, K, W, config: CoarseConfig
+) -> list[Proposal]:
     """At location li: the per_peak best distinct rotations, or (rerank_candidates > 0) the
     rerank_candidates best hypotheses for the estimator to render and choose from."""
-    ranked = _proposals_at(scores, li, cache, locations, K, W)
+    key = None
+    if config.rotations_by == "margin" and config.objective != "margin":
+        # evidence = margin x area fraction: the margins without a second pass
+        key = scores / scorer.area_fraction.clamp(min=1e-12).reshape(scores.shape[:2])[:, :, None]
+    ranked = _proposals_at(scores, li, cache, scorer.locations, K, W, key)
     if config.rerank_candidates:
         return list(itertools.islice(ranked, config.rerank_candidates))
     return distinct_rotations(ranked, config.per_peak, config.min_rotation_gap_deg)
@@ -276,5 +303,5 @@ def propose_at(
     scores = scorer(feature_map, vertex_features, clutter, objective=config.objective)
     out = []
     for li in range(len(locations)):
-        out += _select_at(scores, li, cache, scorer.locations, K, W, config)
+        out += _select_at(scores, li, cache, scorer, K, W, config)
     return out

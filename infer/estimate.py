@@ -57,10 +57,17 @@ class EstimateConfig:
     #: rendered area and let oversized hypotheses outrank the true objects (README, Results).
     #: Duplicates are resolved by the same rule (evidence, or the paper's lowest loss).
     confidence: str = "evidence"
+    #: which of two duplicates is kept: "confidence" (the rule above), or "shared_pixels":
+    #: the one whose object score is higher over the pixels both silhouettes cover
+    duplicates_by: str = "confidence"
 
     def __post_init__(self) -> None:
         if self.confidence not in ("evidence", "paper"):
             raise ValueError(f"confidence: expected 'evidence' or 'paper', got {self.confidence!r}")
+        if self.duplicates_by not in ("confidence", "shared_pixels"):
+            raise ValueError(
+                f"duplicates_by: expected 'confidence' or 'shared_pixels', got {self.duplicates_by!r}"
+            )
 
 
 @dataclass
@@ -169,10 +176,34 @@ class _Hypothesis:
     loss: float
     score_map: torch.Tensor | None = None  # (H, W), NaN where not rendered
     mask: torch.Tensor | None = None  # (H, W) bool
+    hid: int = 0  # identifies it in a trace
+    round: int = 0  # the proposal round that made it
 
     def update_masks(self, K: torch.Tensor) -> None:
         s, m = _masks_and_scores(self.scores, self.model, self.pose[None], K)
         self.score_map, self.mask = s[0], m[0]
+
+
+class Trace:
+    """What happened to every hypothesis of one image (`c2f infer --trace`), as events in
+    order: dicts with "event" (proposed, refined, dropped, round2, final), "id", and per event
+    the pose (cam_from_obj 4 x 4, the image's 3D frame), coarse score, loss, evidence (the
+    confidence rule's sum), and for "dropped" the reason (duplicate, no_mask, confidence)
+    with "by" (the id of the duplicate kept). infer.trace reads them against the ground truth.
+    """
+
+    def __init__(self) -> None:
+        self.events: list[dict] = []
+
+    def note(self, event: str, h: _Hypothesis, **extra) -> None:
+        pose = h.pose.detach().double().numpy()
+        category = h.model.name if h.model is not None else None
+        self.events.append({"event": event, "id": h.hid, "round": h.round, "category": category,
+                            "pose": np.round(pose, 6).tolist(), **extra})  # fmt: skip
+
+    def note_all(self, event: str, hyps: list[_Hypothesis], rule: str) -> None:
+        for h in hyps:
+            self.note(event, h, loss=round(h.loss, 6), evidence=round(_confidence(h, h.mask, rule), 4))
 
 
 def _refine_batch(hyps: list[_Hypothesis], K, cfg: RefineConfig, pixel_masks=None) -> None:
@@ -212,9 +243,13 @@ def compete(score: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return assigned
 
 
-def _merge_duplicates(hyps: list[_Hypothesis], iou: float, rule: str) -> list[_Hypothesis]:
+def _merge_duplicates(
+    hyps: list[_Hypothesis], iou: float, rule: str, shared_pixels: bool = False,
+    trace: Trace | None = None,
+) -> list[_Hypothesis]:
     """Keep hypotheses (best first: the highest evidence, or with rule "paper" the lowest
-    loss) whose masks overlap no kept one above iou, and drop those with empty masks."""
+    loss) whose masks overlap no kept one above iou, and drop those with empty masks; with
+    shared_pixels, a later duplicate replaces the kept one it beats on their common pixels."""
     kept: list[_Hypothesis] = []
 
     def rank(h: _Hypothesis) -> float:
@@ -222,16 +257,31 @@ def _merge_duplicates(hyps: list[_Hypothesis], iou: float, rule: str) -> list[_H
 
     for h in sorted(hyps, key=rank):
         if not h.mask.any():
+            if trace:
+                trace.note("dropped", h, reason="no_mask")
             continue
-        dup = False
-        for k in kept:
+        dup = None
+        for i, k in enumerate(kept):
             union = (h.mask | k.mask).sum().item()
             if union and (h.mask & k.mask).sum().item() / union > iou:
-                dup = True
+                dup = i
                 break
-        if not dup:
+        if dup is None:
             kept.append(h)
+            continue
+        loser = h
+        if shared_pixels and _shared_pixel_margin(h, kept[dup]) > 0:
+            kept[dup], loser = h, kept[dup]
+        if trace:
+            trace.note("dropped", loser, reason="duplicate", by=kept[dup].hid)
     return kept
+
+
+def _shared_pixel_margin(a: _Hypothesis, b: _Hypothesis) -> float:
+    """Sum of a's object score minus b's over the pixels both silhouettes cover: which of two
+    duplicates explains the same pixels better, whatever the size of their silhouettes."""
+    both = ~(torch.isnan(a.score_map) | torch.isnan(b.score_map))
+    return float((a.score_map[both] - b.score_map[both]).sum())
 
 
 def _confidence(h: _Hypothesis, winning: torch.Tensor, rule: str) -> float:
@@ -254,6 +304,7 @@ def estimate(
     models: list[CategoryModel],
     config: EstimateConfig = EstimateConfig(),
     init: dict[str, list[Proposal]] | None = None,
+    trace: Trace | None = None,
 ) -> list[Estimate]:
     """Every object of the models' categories in a feature map (C, H, W) with intrinsics K.
 
@@ -261,6 +312,7 @@ def estimate(
     stage proposes, in up to `config.proposal_rounds` rounds: after each, the pixels the
     found objects explain are neutralised and the grid is searched again, so that objects
     next to or behind stronger ones still get proposals. Returns estimates by confidence.
+    trace: optional Trace that records every hypothesis' path (Trace).
     """
     C, H, W = feature_map.shape
     floor = config.min_confidence * H * W
@@ -269,8 +321,9 @@ def estimate(
         m.name: ImageScores.compute(feature_map, m.vertex_features, m.clutter) for m in models
     }
     found: list[_Hypothesis] = []
+    n_made = 0
     rounds = 1 if init is not None else config.proposal_rounds
-    for _ in range(rounds):
+    for round_index in range(rounds):
         explained = None
         if found:
             explained = torch.stack([h.mask for h in found]).any(0)
@@ -287,17 +340,29 @@ def estimate(
                                 coarse, scorer=scorer, explained=explained)  # fmt: skip
             if config.coarse.rerank_candidates:
                 props = rerank(props, scores[model.name], model, Kt, config.coarse)
-            new += [_Hypothesis(model, scores[model.name], torch.tensor(p.cam_from_obj,
-                    dtype=feature_map.dtype), p.score, float("inf")) for p in props]  # fmt: skip
+            for p in props:
+                pose = torch.tensor(p.cam_from_obj, dtype=feature_map.dtype)
+                h = _Hypothesis(model, scores[model.name], pose, p.score, float("inf"),
+                                hid=n_made, round=round_index)  # fmt: skip
+                n_made += 1
+                new.append(h)
+                if trace:
+                    trace.note("proposed", h, coarse_score=round(p.score, 6))
         if not new:
             break
         _refine_batch(new, Kt, config.refine)
+        if trace:
+            trace.note_all("refined", new, config.confidence)
         before = len(found)
-        found = _merge_duplicates(found + new, config.duplicate_iou, config.confidence)
+        found = _merge_duplicates(found + new, config.duplicate_iou, config.confidence,
+                                  config.duplicates_by == "shared_pixels", trace)  # fmt: skip
         if len(found) == before:
             break  # nothing new: the evidence is explained
     # Unsupported hypotheses take no part in the pixel competition (they would take pixels
     # from the true objects and bend their second round).
+    for h in found:
+        if trace and _confidence(h, h.mask, config.confidence) < floor:
+            trace.note("dropped", h, reason="confidence")
     found = [h for h in found if _confidence(h, h.mask, config.confidence) >= floor]
     if not found:
         return []
@@ -307,6 +372,8 @@ def estimate(
         )
         cfg2 = replace(config.refine, steps=config.second_round_steps, milestones=())
         _refine_batch(found, Kt, cfg2, pixel_masks=assigned)
+        if trace:
+            trace.note_all("round2", found, config.confidence)
         final_masks = compete(
             torch.stack([h.score_map for h in found]), torch.stack([h.mask for h in found])
         )
@@ -316,7 +383,11 @@ def estimate(
     for h, m in zip(found, final_masks, strict=True):
         conf = _confidence(h, m, config.confidence)
         if conf < floor or not m.any():
+            if trace:
+                trace.note("dropped", h, reason="confidence" if conf < floor else "no_mask")
             continue
+        if trace:
+            trace.note("final", h, confidence=round(conf, 4))
         out.append(Estimate(h.model.name, h.pose.detach().double().numpy(), conf, m.numpy(),
                             h.coarse_score, {"loss": h.loss}))  # fmt: skip
     out.sort(key=lambda e: -e.score)

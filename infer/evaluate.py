@@ -2,12 +2,21 @@
 and per occlusion level; JSON, a Markdown table and a plot of accuracy against level.
 
     c2f eval --pred PRED.json --gt DIR [--out METRICS.json] [--split S]
-             [--rot-threshold RAD] [--add-threshold UNITS]
+             [--rot-threshold RAD] [--add-threshold UNITS] [--trace TRACE.json]
+
+--trace (from `c2f infer --trace`) adds, per level, the stage of the estimator where each
+target's right answer was lost (infer.trace).
 
 Matching: in each image and category, predictions sorted by confidence are matched greedily to
-the unused ground-truth target with the lowest ADD (the mAP rule); a ground truth left
-unmatched counts as a failure (NaN error). ADD over the 26 cuboid points of the category
-cuboid in dataset.json, in the dataset's length unit.
+the unused ground-truth target with the lowest ADD, if that ADD is below the category's
+diameter (the cuboid's diagonal); a ground truth left unmatched counts as a failure (NaN
+error). The gate is why a confident prediction elsewhere in the image (on an occluder, or a
+duplicate) does not use up a target that another prediction got right: without it, on the
+40-scenes-per-level set, two L2 targets and one L3 target of the generative run were scored
+by a prediction 6-8 m (over a car's length) away while a 14-19 degree one sat on them
+(README, "Results"). The mAP rule likewise uses up a ground truth only with a true positive.
+ADD over the 26 cuboid points of the category cuboid in dataset.json, in the dataset's length
+unit.
 """
 
 from __future__ import annotations
@@ -109,14 +118,17 @@ def _evaluate_frame(key, frame, im, info, kps, dets, gts) -> list[MatchedObject]
         dets[cat] += [metrics.Detection(key, o.score, o.cam_from_obj) for o in cat_preds]
         gts[cat] += [metrics.GroundTruth(key, g.cam_from_obj) for g in cat_gts]
         diameter = float(np.linalg.norm(kps[cat].max(0) - kps[cat].min(0)))
-        for g, (rot, add) in zip(cat_gts, _match(cat_preds, cat_gts, kps[cat]), strict=True):
+        matches = _match(cat_preds, cat_gts, kps[cat], max_add=diameter)
+        for g, (rot, add) in zip(cat_gts, matches, strict=True):
             level = g.c2f.level if g.c2f is not None else None
             out.append(MatchedObject(cat, level, rot, add, diameter))
     return out
 
 
-def _match(cat_preds, cat_gts, keypoints) -> list[tuple[float, float]]:
-    """(rotation error, ADD) of each ground truth after greedy matching (NaN if unmatched)."""
+def _match(cat_preds, cat_gts, keypoints, max_add: float) -> list[tuple[float, float]]:
+    """(rotation error, ADD) of each ground truth after greedy matching of the predictions
+    (best confidence first) to the nearest unused ground truth by ADD, when that ADD is below
+    max_add (dataset units); (NaN, NaN) for a ground truth no prediction claimed."""
     errors = [(math.nan, math.nan)] * len(cat_gts)
     free = list(range(len(cat_gts)))
     for o in cat_preds:
@@ -126,7 +138,9 @@ def _match(cat_preds, cat_gts, keypoints) -> list[tuple[float, float]]:
         adds = metrics.add_error(
             np.broadcast_to(o.cam_from_obj, gt_poses.shape), gt_poses, keypoints
         )
-        k = int(np.nanargmin(adds)) if np.isfinite(adds).any() else 0
+        if not (np.isfinite(adds) & (adds < max_add)).any():
+            continue  # nowhere near any remaining target: a false positive, not a match
+        k = int(np.nanargmin(adds))
         j = free.pop(k)
         R_gt = cat_gts[j].cam_from_obj[:3, :3]
         rot = float(metrics.rotation_error(o.cam_from_obj[:3, :3], R_gt))
@@ -194,13 +208,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--split", help="only this split")
     ap.add_argument("--rot-threshold", type=float, default=math.pi / 3, help="mAP, radians")
     ap.add_argument("--add-threshold", type=float, default=5.0, help="mAP, dataset units")
+    ap.add_argument("--trace", help="trace from c2f infer --trace: where answers were lost")
     args = ap.parse_args(argv)
     try:
         result = evaluate(args.pred, args.gt, args.split, args.rot_threshold, args.add_threshold)
+        if args.trace:
+            from infer import trace
+
+            result["trace"] = trace.analyse(args.trace, args.gt)
     except RecordError as exc:
         print(f"c2f eval: {exc}", file=sys.stderr)
         return 1
     table = markdown_table(result)
+    if args.trace:
+        table += "\nWhere each target's right answer was lost (c2f infer --trace):\n\n"
+        table += trace.markdown_table(result["trace"])
     print(table)
     if args.out:
         out = Path(args.out)

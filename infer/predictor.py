@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from infer.coarse import CoarseConfig, propose_at
-from infer.estimate import CategoryModel, Estimate, EstimateConfig, estimate
+from infer.estimate import CategoryModel, Estimate, EstimateConfig, Trace, estimate
 from infer.grid import GridConfig, default_cache_dir
 from infer.refine import RefineConfig
 from posecore import imageops
@@ -155,16 +155,18 @@ class Predictor:
         K: np.ndarray,
         boxes: dict[str, list[list[float]]] | None = None,
         multi_object: bool | None = None,
+        trace: Trace | None = None,
     ) -> tuple[list[Estimate], dict]:
         """Estimates of one image (poses cam_from_obj in the image's camera, metres or the
-        dataset's unit) and {"features": s, "estimate": s, "prepared": Prepared}."""
+        dataset's unit) and {"features": s, "estimate": s, "prepared": Prepared}; trace: see
+        infer.estimate.Trace."""
         prep = self.prepare(rgb, K)
         t0 = time.perf_counter()
         cfg = self.estimate_config
         if multi_object is not None:
             cfg = replace(cfg, multi_object=multi_object)
         init = self.box_proposals(prep, boxes) if boxes is not None else None
-        ests = estimate(prep.feature_map, prep.K_feat, self.models, cfg, init=init)
+        ests = estimate(prep.feature_map, prep.K_feat, self.models, cfg, init=init, trace=trace)
         return ests, {
             "features": prep.seconds,
             "estimate": time.perf_counter() - t0,

@@ -114,6 +114,31 @@ def test_threshold_applies_to_the_margin_of_the_best_evidence_hypothesis(mesh, v
         assert (top in {p.peak for p in props}) == expected, (threshold, m_star)
 
 
+def test_rotations_by_margin_ranks_rotations_by_margin_at_their_evidence_distance(
+    mesh, vfeat, tmp_path
+):
+    from infer.coarse import propose
+
+    rng = np.random.default_rng(5)
+    cache = build_cache(mesh, SMALL_GRID, K, W, tmp_path)
+    gt = pascal3d.to_cam_from_obj(Viewpoint(2.0, 0.3, 0.0, 25.0, 28.0, 20.0, 375.0), K)
+    fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, gt, K, (H, W), rng, 0.06, 0.0)
+    scorer = GridScorer(cache, (H, W), SMALL_GRID.location_pixels(H, W))
+    evidence = scorer(fmap, vfeat, clutter, objective="evidence")
+    margin = scorer(fmap, vfeat, clutter, objective="margin")
+    cfg = CoarseConfig(grid=SMALL_GRID, rotations_by="margin", per_peak=16, max_peaks=1,
+                       min_rotation_gap_deg=0.0)  # fmt: skip
+    props = propose(fmap, vfeat, clutter, cache, K, cfg, scorer=scorer)
+    li = props[0].peak
+    assert li == int(evidence.reshape(-1, 81).max(0).values.argmax())  # located by evidence
+    ranked = margin[:, :, li].max(1).values.argsort(descending=True).tolist()
+    assert [p.rotation_index for p in props] == ranked
+    for p in props:
+        assert p.distance_index == int(evidence[p.rotation_index, :, li].argmax())
+    with pytest.raises(ValueError, match="rotations_by"):
+        CoarseConfig(rotations_by="size")
+
+
 def test_peaks_window_and_threshold():
     m = np.zeros((9, 9))
     m[2, 2], m[2, 3], m[7, 7] = 1.0, 0.9, 0.5
@@ -278,3 +303,28 @@ def test_evidence_confidence_ranks_the_true_pose_above_an_oversized_one(mesh, vf
     feat = render_features(frag, vfeat.float())[0]  # (C, H, W)
     direct = ((feat * fmap).sum(0) - torch.einsum("c,chw->hw", clutter, fmap))[frag.mask[0]]
     assert abs(float(direct.sum()) - conf["true"]["evidence"]) < 1e-3 * abs(float(direct.sum()))
+
+
+def test_duplicates_kept_by_confidence_or_by_the_shared_pixels():
+    """Two duplicates (mask IoU 0.67): A covers rows 0-5 with object score 1.0, B rows 0-8 with
+    0.8, clutter 0.2. B's evidence is larger (90 x 0.6 = 54 > 60 x 0.8 = 48) only for its size;
+    over the pixels both cover A scores higher (60 x 0.2 = 12 more), so the shared-pixel rule
+    keeps A. A third hypothesis elsewhere is kept by both rules."""
+    from infer.estimate import _merge_duplicates, _Hypothesis
+    from infer.refine import ImageScores
+
+    n = 12
+    scores = ImageScores(torch.zeros(1, n * n), torch.full((n * n,), 0.2), (n, n))
+
+    def hyp(rows, cols, value):
+        s = torch.full((n, n), float("nan"))
+        s[rows, cols] = value
+        return _Hypothesis(None, scores, torch.eye(4), 0.0, 0.0, s, ~torch.isnan(s) & (s > 0.2))
+
+    a = hyp(slice(0, 6), slice(0, 10), 1.0)
+    b = hyp(slice(0, 9), slice(0, 10), 0.8)
+    c = hyp(slice(10, 12), slice(0, 12), 0.9)
+    by_conf = _merge_duplicates([a, b, c], 0.5, "evidence")
+    assert [h is b for h in by_conf] == [True, False]
+    by_shared = _merge_duplicates([a, b, c], 0.5, "evidence", shared_pixels=True)
+    assert {id(h) for h in by_shared} == {id(a), id(c)}

@@ -133,3 +133,43 @@ def test_unknown_confidence_rule_is_a_clear_error(tmp_path):
     conf.write_text("estimate:\n  confidence: loudest\n")
     with pytest.raises(ValueError, match="confidence.*loudest"):
         load_infer_config(str(conf))
+    conf.write_text("estimate:\n  duplicates_by: size\n")
+    with pytest.raises(ValueError, match="duplicates_by.*'size'"):
+        load_infer_config(str(conf))
+
+
+def test_trace_records_every_hypothesis_and_eval_reads_it(setup, tmp_path, capsys):
+    """c2f infer --trace on the toy dataset: every hypothesis is proposed once, refined, and
+    either dropped (with a reason) or final; final events are the predictions; c2f eval
+    --trace counts every target once, in exactly one 'lost' stage."""
+    from infer import trace as trace_module
+    from infer.evaluate import main as eval_main
+
+    _, data, _ = setup
+    tpath = tmp_path / "trace.json"
+    rc, out = _run(setup, tmp_path, "--input", str(data), "--trace", str(tpath))
+    assert rc == 0
+    traces = trace_module.read_trace(tpath)
+    images, _, _ = preds.read(out)
+    assert set(traces) == {(im.split, im.scene_id, im.im_id) for im in images}
+    for im in images:
+        events = traces[(im.split, im.scene_id, im.im_id)]
+        proposed = [e["id"] for e in events if e["event"] == "proposed"]
+        assert len(proposed) == len(set(proposed)) > 0
+        assert {e["id"] for e in events if e["event"] == "refined"} == set(proposed)
+        ends = [e["id"] for e in events if e["event"] in ("final", "dropped")]
+        assert sorted(ends) == sorted(proposed)  # each ends exactly once
+        finals = sorted((e for e in events if e["event"] == "final"), key=lambda e: -e["confidence"])
+        assert len(finals) == len(im.objects)
+        for e, o in zip(finals, sorted(im.objects, key=lambda o: -o.score), strict=True):
+            np.testing.assert_allclose(np.asarray(e["pose"]), o.cam_from_obj, atol=1e-5)
+    metrics_path = tmp_path / "m.json"
+    assert eval_main(["--pred", str(out), "--gt", str(data), "--out", str(metrics_path),
+                      "--trace", str(tpath)]) == 0  # fmt: skip
+    assert "lost: duplicate" in capsys.readouterr().out
+    res = json.loads(metrics_path.read_text())
+    assert sum(res["trace"]["overall"]["lost"].values()) == res["overall"]["n"]
+    (tmp_path / "bad.json").write_text('{"schema": "other"}')
+    assert eval_main(["--pred", str(out), "--gt", str(data), "--trace",
+                      str(tmp_path / "bad.json")]) == 1  # fmt: skip
+    assert "bad.json" in capsys.readouterr().err

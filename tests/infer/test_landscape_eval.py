@@ -98,3 +98,58 @@ def test_eval_bad_predictions_file(tmp_path, capsys):
     bad.write_text('{"schema_version": 99, "images": []}')
     assert eval_main(["--pred", str(bad), "--gt", str(tmp_path / "ds")]) == 1
     assert "schema_version" in capsys.readouterr().err
+
+
+def test_eval_a_prediction_far_from_every_target_uses_none_up(tmp_path):
+    """Two targets 3 units apart (the cuboid's diagonal is 4.6). The most confident prediction
+    sits 20 units away, nearest to target A, with a wrong rotation; a less confident one is A
+    at 5 degrees. Without a gate the far one would take A (rotation 90 deg) and the right one
+    would go to B (ADD ~3, rotation off); with it, A is right and B unclaimed."""
+    info = DatasetInfo("t", "m", {"car": CategoryInfo([-2, -1, -0.7], [2, 1, 0.7])},
+                       {1: ModelInfo("car", "a")})  # fmt: skip
+    root = tmp_path / "ds"
+    records.write_dataset_info(root, info)
+    K = np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]])
+    A = se3.make_transform(se3.rotation_about("z", 0.2), [-1.5, 0, 12.0])
+    B = se3.make_transform(se3.rotation_about("z", 1.4), [1.5, 0, 12.0])
+    objs = [ObjectRecord(1, T, None, C2FInfo("car", "a", "target", level=2, occ_ratio=0.4))
+            for T in (A, B)]  # fmt: skip
+    frame = FrameRecord(0, CameraRecord(K), objs)
+    records.write_scene_labels(records.scene_dir(root, "test", 0), [frame])
+    far = se3.make_transform(se3.rotation_about("x", math.pi / 2) @ A[:3, :3], [-1.5, 0, 32.0])
+    right = A.copy()
+    right[:3, :3] = se3.rotation_about("x", math.radians(5)) @ A[:3, :3]
+    pred = [preds.PredictedObject("car", 9.0, far), preds.PredictedObject("car", 5.0, right)]
+    pred_path = tmp_path / "pred.json"
+    preds.write(pred_path, [preds.ImagePrediction("test", 0, 0, "", 0.1, pred)], "ckpt", ["car"])
+    res = evaluate(pred_path, root)
+    lv = res["per_level"]["2"]
+    assert lv["n"] == 2 and lv["acc_pi6"] == pytest.approx(0.5)
+    assert lv["acc_pi18"] == pytest.approx(0.5)  # A at 5 degrees; B unclaimed
+
+
+def test_trace_stages_of_a_target_lost_to_a_wrong_duplicate():
+    """Known events: a wrong proposal (id 0) refined onto the target (right), a second one
+    (id 1) refined wrong; 0 dropped as 1's duplicate; 1 final. Lost at 'duplicate'; had 0
+    been kept and final, 'ok'."""
+    from infer.trace import target_stages
+
+    kp = np.array([[-2, -1, -0.7], [2, 1, 0.7]], float)
+    gt = se3.make_transform(se3.rotation_about("z", 0.3), [0.0, 0.0, 10.0])
+    wrong = se3.make_transform(se3.rotation_about("z", 0.3 + math.pi), [0.0, 0.0, 10.0])
+    near = gt.copy()
+    near[:3, 3] += [0.2, 0.0, 0.3]
+
+    def ev(event, i, pose, **kw):
+        return {"event": event, "id": i, "round": 0, "category": "car", "pose": pose.tolist(), **kw}
+
+    events = [ev("proposed", 0, wrong), ev("proposed", 1, wrong), ev("refined", 0, near),
+              ev("refined", 1, wrong), ev("dropped", 0, near, reason="duplicate", by=1),
+              ev("final", 1, wrong, confidence=3.0)]  # fmt: skip
+    st = target_stages(events, gt, "car", kp)
+    assert st == {"proposed": False, "refined": True, "kept": False, "final": False,
+                  "lost": "duplicate"}  # fmt: skip
+    events = events[:4] + [ev("dropped", 1, wrong, reason="duplicate", by=0),
+                           ev("final", 0, near, confidence=3.0)]  # fmt: skip
+    assert target_stages(events, gt, "car", kp)["lost"] == "ok"
+    assert target_stages(events, gt, "bicycle", kp)["lost"] == "coarse"  # other category
