@@ -185,7 +185,12 @@ def peaks(location_scores: np.ndarray, window: int, threshold: float) -> list[in
 
 
 def _proposals_at(
-    scores_rd: torch.Tensor, li: int, cache: PoseCache, locations, K, W,
+    scores_rd: torch.Tensor,
+    li: int,
+    cache: PoseCache,
+    locations,
+    K,
+    W,
     rotation_key: torch.Tensor | None = None,
 ) -> Iterator[Proposal]:
     """The (rotation, distance) hypotheses at location li of scores (R, D, L), best first, as
@@ -270,9 +275,7 @@ def propose(
     return out
 
 
-def _select_at(
-    scores, li, cache, scorer: GridScorer, K, W, config: CoarseConfig
-) -> list[Proposal]:
+def _select_at(scores, li, cache, scorer: GridScorer, K, W, config: CoarseConfig) -> list[Proposal]:
     """At location li: the per_peak best distinct rotations, or (rerank_candidates > 0) the
     rerank_candidates best hypotheses for the estimator to render and choose from."""
     key = None

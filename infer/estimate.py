@@ -66,7 +66,8 @@ class EstimateConfig:
             raise ValueError(f"confidence: expected 'evidence' or 'paper', got {self.confidence!r}")
         if self.duplicates_by not in ("confidence", "shared_pixels"):
             raise ValueError(
-                f"duplicates_by: expected 'confidence' or 'shared_pixels', got {self.duplicates_by!r}"
+                "duplicates_by: expected 'confidence' or 'shared_pixels', "
+                f"got {self.duplicates_by!r}"
             )
 
 
@@ -203,7 +204,9 @@ class Trace:
 
     def note_all(self, event: str, hyps: list[_Hypothesis], rule: str) -> None:
         for h in hyps:
-            self.note(event, h, loss=round(h.loss, 6), evidence=round(_confidence(h, h.mask, rule), 4))
+            self.note(
+                event, h, loss=round(h.loss, 6), evidence=round(_confidence(h, h.mask, rule), 4)
+            )
 
 
 def _refine_batch(hyps: list[_Hypothesis], K, cfg: RefineConfig, pixel_masks=None) -> None:
@@ -244,7 +247,10 @@ def compete(score: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
 
 
 def _merge_duplicates(
-    hyps: list[_Hypothesis], iou: float, rule: str, shared_pixels: bool = False,
+    hyps: list[_Hypothesis],
+    iou: float,
+    rule: str,
+    shared_pixels: bool = False,
     trace: Trace | None = None,
 ) -> list[_Hypothesis]:
     """Keep hypotheses (best first: the highest evidence, or with rule "paper" the lowest

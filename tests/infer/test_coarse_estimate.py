@@ -310,7 +310,7 @@ def test_duplicates_kept_by_confidence_or_by_the_shared_pixels():
     0.8, clutter 0.2. B's evidence is larger (90 x 0.6 = 54 > 60 x 0.8 = 48) only for its size;
     over the pixels both cover A scores higher (60 x 0.2 = 12 more), so the shared-pixel rule
     keeps A. A third hypothesis elsewhere is kept by both rules."""
-    from infer.estimate import _merge_duplicates, _Hypothesis
+    from infer.estimate import _Hypothesis, _merge_duplicates
     from infer.refine import ImageScores
 
     n = 12

@@ -159,7 +159,9 @@ def test_trace_records_every_hypothesis_and_eval_reads_it(setup, tmp_path, capsy
         assert {e["id"] for e in events if e["event"] == "refined"} == set(proposed)
         ends = [e["id"] for e in events if e["event"] in ("final", "dropped")]
         assert sorted(ends) == sorted(proposed)  # each ends exactly once
-        finals = sorted((e for e in events if e["event"] == "final"), key=lambda e: -e["confidence"])
+        finals = sorted(
+            (e for e in events if e["event"] == "final"), key=lambda e: -e["confidence"]
+        )
         assert len(finals) == len(im.objects)
         for e, o in zip(finals, sorted(im.objects, key=lambda o: -o.score), strict=True):
             np.testing.assert_allclose(np.asarray(e["pose"]), o.cam_from_obj, atol=1e-5)
