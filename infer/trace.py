@@ -12,8 +12,10 @@ below the category's diameter (the matching gate of infer.evaluate). Per target,
 
 and the stage where it was lost: "coarse" (nothing right proposed or refined), "duplicate"
 (right after refinement, dropped for a wrong duplicate), "round2" (kept, wrong at the end:
-second round or confidence), or "ok". This is how the coarse stage's distance bias and the
-duplicate rule's size bias were found (README, "Results").
+second round or confidence), or "ok". "final" can exceed the accuracy `c2f eval` reports:
+there the most confident estimate near a target scores it, and a wrong one may outrank the
+right one. This is how the coarse stage's distance bias and the duplicates' flip losses were
+found (README, "Results").
 """
 
 from __future__ import annotations
@@ -123,7 +125,7 @@ def analyse(trace_path: str | Path, gt_root: str | Path) -> dict:
 def markdown_table(result: dict) -> str:
     """The analysis as a Markdown table: a row per group, the stages' fractions and the counts
     of targets by the stage where they were lost."""
-    head = ["n", *STAGES, *(f"lost: {k}" for k in LOST)]
+    head = ["n", *STAGES, *(f"lost: {k}" if k != "ok" else "right at the end" for k in LOST)]
     lines = ["| group | " + " | ".join(head) + " |", "| --- " * (len(head) + 1) + "|"]
     groups = [("overall", result["overall"])] + [
         (f"L{k}", v) for k, v in result["per_level"].items()
