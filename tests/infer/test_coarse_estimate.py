@@ -70,18 +70,25 @@ def test_cache_scores_equal_a_direct_projection(mesh, vfeat, tmp_path):
         assert float(scores[r, k, li]) == pytest.approx(total / max(1, vis.sum()), abs=1e-4)
 
 
+def _one_object(mesh, vfeat, tmp_path, seed, azimuth):
+    """A synthetic map of one object (elevation 0.3, distance 25, at pixel (28, 20)) and the
+    small grid's cache, scorer, and margin and evidence scores (R, D, L)."""
+    rng = np.random.default_rng(seed)
+    cache = build_cache(mesh, SMALL_GRID, K, W, tmp_path)
+    gt = pascal3d.to_cam_from_obj(Viewpoint(azimuth, 0.3, 0.0, 25.0, 28.0, 20.0, 375.0), K)
+    fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, gt, K, (H, W), rng, 0.06, 0.0)
+    scorer = GridScorer(cache, (H, W), SMALL_GRID.location_pixels(H, W))
+    margin = scorer(fmap, vfeat, clutter, objective="margin")
+    evidence = scorer(fmap, vfeat, clutter, objective="evidence")
+    return cache, fmap, clutter, scorer, margin, evidence
+
+
 def test_evidence_objective_is_the_silhouette_area_times_the_margin(mesh, vfeat, tmp_path):
     """evidence = margin x area fraction, the area being the rendered silhouette's (checked
     against the rasterizer for a few grid poses, on-axis at the cache's camera)."""
     from posecore.diff import rasterize
 
-    rng = np.random.default_rng(1)
-    cache = build_cache(mesh, SMALL_GRID, K, W, tmp_path)
-    gt = pascal3d.to_cam_from_obj(Viewpoint(0.7, 0.3, 0.0, 25.0, 28.0, 20.0, 375.0), K)
-    fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, gt, K, (H, W), rng, 0.06, 0.0)
-    scorer = GridScorer(cache, (H, W), SMALL_GRID.location_pixels(H, W))
-    margin = scorer(fmap, vfeat, clutter, objective="margin")
-    evidence = scorer(fmap, vfeat, clutter, objective="evidence")
+    cache, _, _, scorer, margin, evidence = _one_object(mesh, vfeat, tmp_path, 1, 0.7)
     area = scorer.area_fraction.reshape(margin.shape[0], margin.shape[1], 1)
     torch.testing.assert_close(evidence, margin * area)
     f = cache.fx_over_w * W
@@ -99,13 +106,8 @@ def test_evidence_objective_is_the_silhouette_area_times_the_margin(mesh, vfeat,
 def test_threshold_applies_to_the_margin_of_the_best_evidence_hypothesis(mesh, vfeat, tmp_path):
     from infer.coarse import propose
 
-    rng = np.random.default_rng(4)
-    cache = build_cache(mesh, SMALL_GRID, K, W, tmp_path)
-    gt = pascal3d.to_cam_from_obj(Viewpoint(0.7, 0.3, 0.0, 25.0, 28.0, 20.0, 375.0), K)
-    fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, gt, K, (H, W), rng, 0.06, 0.0)
-    scorer = GridScorer(cache, (H, W), SMALL_GRID.location_pixels(H, W))
-    evidence = scorer(fmap, vfeat, clutter, objective="evidence").reshape(-1, 81)
-    margin = scorer(fmap, vfeat, clutter, objective="margin").reshape(-1, 81)
+    cache, fmap, clutter, scorer, margin, evidence = _one_object(mesh, vfeat, tmp_path, 4, 0.7)
+    evidence, margin = evidence.reshape(-1, 81), margin.reshape(-1, 81)
     top = int(evidence.max(0).values.argmax())
     m_star = float(margin[int(evidence[:, top].argmax()), top])
     for threshold, expected in ((m_star - 1e-4, True), (m_star + 1e-4, False)):
@@ -119,13 +121,7 @@ def test_rotations_by_margin_ranks_rotations_by_margin_at_their_evidence_distanc
 ):
     from infer.coarse import propose
 
-    rng = np.random.default_rng(5)
-    cache = build_cache(mesh, SMALL_GRID, K, W, tmp_path)
-    gt = pascal3d.to_cam_from_obj(Viewpoint(2.0, 0.3, 0.0, 25.0, 28.0, 20.0, 375.0), K)
-    fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, gt, K, (H, W), rng, 0.06, 0.0)
-    scorer = GridScorer(cache, (H, W), SMALL_GRID.location_pixels(H, W))
-    evidence = scorer(fmap, vfeat, clutter, objective="evidence")
-    margin = scorer(fmap, vfeat, clutter, objective="margin")
+    cache, fmap, clutter, scorer, margin, evidence = _one_object(mesh, vfeat, tmp_path, 5, 2.0)
     cfg = CoarseConfig(grid=SMALL_GRID, rotations_by="margin", per_peak=16, max_peaks=1,
                        min_rotation_gap_deg=0.0)  # fmt: skip
     props = propose(fmap, vfeat, clutter, cache, K, cfg, scorer=scorer)
