@@ -269,20 +269,28 @@ def propose(
         support = margin.gather(0, best[None])[0]
     above = [li for li in top if float(support[li]) > config.threshold]
     top = above + [li for li in top if li not in above][: max(0, config.min_peaks - len(above))]
+    key = _rotation_key(scores, scorer, config)
     out = []
     for li in top[: config.max_peaks]:
-        out += _select_at(scores, li, cache, scorer, K, W, config)
+        out += _select_at(scores, li, cache, scorer.locations, K, W, config, key)
     return out
 
 
-def _select_at(scores, li, cache, scorer: GridScorer, K, W, config: CoarseConfig) -> list[Proposal]:
+def _rotation_key(scores, scorer: GridScorer, config: CoarseConfig) -> torch.Tensor | None:
+    """The (R, D, L) scores that order the rotations at a peak when they are not the
+    objective's own (CoarseConfig.rotations_by), else None."""
+    if config.rotations_by != "margin" or config.objective == "margin":
+        return None
+    # evidence = margin x area fraction: the margins without a second pass
+    return scores / scorer.area_fraction.clamp(min=1e-12).reshape(scores.shape[:2])[:, :, None]
+
+
+def _select_at(
+    scores, li, cache, locations, K, W, config: CoarseConfig, rotation_key=None
+) -> list[Proposal]:
     """At location li: the per_peak best distinct rotations, or (rerank_candidates > 0) the
     rerank_candidates best hypotheses for the estimator to render and choose from."""
-    key = None
-    if config.rotations_by == "margin" and config.objective != "margin":
-        # evidence = margin x area fraction: the margins without a second pass
-        key = scores / scorer.area_fraction.clamp(min=1e-12).reshape(scores.shape[:2])[:, :, None]
-    ranked = _proposals_at(scores, li, cache, scorer.locations, K, W, key)
+    ranked = _proposals_at(scores, li, cache, locations, K, W, rotation_key)
     if config.rerank_candidates:
         return list(itertools.islice(ranked, config.rerank_candidates))
     return distinct_rotations(ranked, config.per_peak, config.min_rotation_gap_deg)
@@ -304,7 +312,8 @@ def propose_at(
     C, H, W = feature_map.shape
     scorer = GridScorer(cache, (H, W), locations)
     scores = scorer(feature_map, vertex_features, clutter, objective=config.objective)
+    key = _rotation_key(scores, scorer, config)
     out = []
     for li in range(len(locations)):
-        out += _select_at(scores, li, cache, scorer, K, W, config)
+        out += _select_at(scores, li, cache, scorer.locations, K, W, config, key)
     return out

@@ -366,10 +366,13 @@ def estimate(
             break  # nothing new: the evidence is explained
     # Unsupported hypotheses take no part in the pixel competition (they would take pixels
     # from the true objects and bend their second round).
+    supported = []
     for h in found:
-        if trace and _confidence(h, h.mask, config.confidence) < floor:
+        if _confidence(h, h.mask, config.confidence) >= floor:
+            supported.append(h)
+        elif trace:
             trace.note("dropped", h, reason="confidence")
-    found = [h for h in found if _confidence(h, h.mask, config.confidence) >= floor]
+    found = supported
     if not found:
         return []
     if config.multi_object and len(found) > 1:

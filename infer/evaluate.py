@@ -100,7 +100,7 @@ def evaluate(
             [m.rot_err for m in sub], [m.add for m in sub], [m.diameter for m in sub]
         )
         result["per_level"][str(lvl)] = s
-    return _finite(result)
+    return records.finite_or_none(result)
 
 
 def _evaluate_frame(key, frame, im, info, kps, dets, gts) -> list[MatchedObject]:
@@ -146,15 +146,6 @@ def _match(cat_preds, cat_gts, keypoints, max_add: float) -> list[tuple[float, f
         rot = float(metrics.rotation_error(o.cam_from_obj[:3, :3], R_gt))
         errors[j] = (rot, float(adds[k]))
     return errors
-
-
-def _finite(obj):
-    """Replace NaN / inf by None so the result is valid JSON."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def markdown_table(result: dict) -> str:

@@ -38,7 +38,7 @@ LOST = ("coarse", "duplicate", "round2", "ok")
 def write_trace(path: str | Path, images: list[dict], checkpoint: str) -> None:
     """Write per-image event lists ({"split", "scene_id", "im_id", "image", "events"})."""
     doc = {"schema": SCHEMA, "schema_version": 1, "checkpoint": checkpoint,
-           "images": _finite(images)}  # fmt: skip
+           "images": records.finite_or_none(images)}  # fmt: skip
     records.atomic_write_json(path, doc)
 
 
@@ -135,13 +135,3 @@ def markdown_table(result: dict) -> str:
         cells += [str(s["lost"][k]) for k in LOST]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
-
-
-def _finite(obj):
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj

@@ -63,6 +63,18 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
         raise
 
 
+def finite_or_none(obj: Any) -> Any:
+    """`obj` with every NaN or infinite float (in nested dicts and lists) replaced by None, so
+    that it is valid JSON (atomic_write_json refuses non-finite numbers)."""
+    if isinstance(obj, dict):
+        return {k: finite_or_none(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [finite_or_none(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
 def atomic_write_json(path: str | os.PathLike, obj: Any) -> None:
     """Write `obj` as indented JSON atomically (NaN and infinities are refused)."""
     text = json.dumps(obj, indent=2, sort_keys=False, allow_nan=False)

@@ -164,3 +164,12 @@ def test_models_and_info(tmp_path):
     info = records.model_info_from_vertices(box.vertices)
     assert info["diameter"] == pytest.approx(1000 * np.linalg.norm([0.4, 0.2, 0.1]))
     assert info["size_x"] == pytest.approx(400)
+
+
+def test_finite_or_none_replaces_nan_and_inf_in_nested_records(tmp_path):
+    obj = {"a": float("nan"), "b": [1.0, float("inf"), {"c": -float("inf"), "d": 2}], "e": "x"}
+    clean = records.finite_or_none(obj)
+    assert clean == {"a": None, "b": [1.0, None, {"c": None, "d": 2}], "e": "x"}
+    records.atomic_write_json(tmp_path / "ok.json", clean)  # valid JSON now
+    with pytest.raises(ValueError):
+        records.atomic_write_json(tmp_path / "bad.json", obj)
