@@ -1,7 +1,7 @@
 """Render and label one scene in this (worker) process, then write it atomically.
 
 Steps: build the scene from its spec; a full-silhouette label pass per object rendered alone
-(on an expanded canvas only when it touches the image border, for truncation); occluder
+(on a canvas cut to its projected box, reaching past the image border for truncation); occluder
 offsets searched against each target's requested level (cheap hull estimates), verified by an
 exact label pass of the whole scene, corrected and re-verified up to `max_tries` times; the
 RGB pass; labels written in the dataset format (posecore.records) inside a scene transaction.
@@ -76,26 +76,29 @@ class SceneRenderer:
     def full_silhouette(self, gt_id: int) -> tuple[np.ndarray, int]:
         """(full mask inside the image (H, W) bool, full pixel count incl. outside).
 
-        When the silhouette touches the image border, the count outside comes from a second
-        pass on a canvas cut to the object's projected bounding box (clipped to the
-        truncation margin around the image): exact, and far cheaper than the whole expanded
-        canvas.
+        One pass of the object alone on a canvas cut to its projected bounding box (within
+        the truncation margin around the image): the same rays as the whole canvas (integer
+        principal-point shift), so exact, and the cost scales with the object's box rather
+        than the image (about 4x fewer pixels for a typical target at 640 x 480).
         """
-        lp = self.label_pass(only=[self.objs[gt_id]])
-        full = lp.id_map == gt_id + 1
-        total = int(full.sum())
-        touches = full[0].any() or full[-1].any() or full[:, 0].any() or full[:, -1].any()
-        m = self.spec.truncation_margin
-        if touches and m > 0:
-            x0, y0, x1, y1 = self._truncation_window(gt_id, m)
-            K2 = self.K.copy()
-            K2[0, 2] -= x0
-            K2[1, 2] -= y0
-            win = self.label_pass(K2, x1 - x0 + 1, y1 - y0 + 1, only=[self.objs[gt_id]])
-            total = int((win.id_map == gt_id + 1).sum())
-        return full, total
+        full = np.zeros((self.H, self.W), dtype=bool)
+        x0, y0, x1, y1 = self._silhouette_window(gt_id, max(0.0, self.spec.truncation_margin))
+        if x1 < x0 or y1 < y0:  # wholly outside the expanded canvas
+            return full, 0
+        K2 = self.K.copy()
+        K2[0, 2] -= x0
+        K2[1, 2] -= y0
+        win = self.label_pass(K2, x1 - x0 + 1, y1 - y0 + 1, only=[self.objs[gt_id]])
+        inside = win.id_map == gt_id + 1
+        # paste the part of the window that lies in the image
+        ix0, iy0, ix1, iy1 = max(x0, 0), max(y0, 0), min(x1, self.W - 1), min(y1, self.H - 1)
+        if ix1 >= ix0 and iy1 >= iy0:
+            full[iy0 : iy1 + 1, ix0 : ix1 + 1] = inside[
+                iy0 - y0 : iy1 - y0 + 1, ix0 - x0 : ix1 - x0 + 1
+            ]
+        return full, int(inside.sum())
 
-    def _truncation_window(self, gt_id: int, margin: float) -> tuple[int, int, int, int]:
+    def _silhouette_window(self, gt_id: int, margin: float) -> tuple[int, int, int, int]:
         """Pixel box (x0, y0, x1, y1), inclusive, holding the object's whole silhouette within
         the expanded canvas [-mx, W - 1 + mx] x [-my, H - 1 + my]; that whole canvas when a
         vertex is behind the camera."""

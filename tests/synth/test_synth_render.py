@@ -153,8 +153,9 @@ def test_c2f_check_accepts_the_rendered_dataset(dataset):
     assert defects == [], defects[:5]
 
 
-_TRUNCATION_SCRIPT = """
+_SILHOUETTE_SCRIPT = """
 import math, sys, tempfile
+import numpy as np
 from posecore.textures import TextureSource
 from synth.blender.worker import SceneRenderer
 from synth.config import load_config
@@ -164,17 +165,19 @@ from synth.templates import load_template
 
 cfg = load_config(sys.argv[1])
 pool, tmpl = build_pool(cfg, 5), load_template("studio")
-truncated = 0
-for sid in range(3):
+truncated = inside = 0
+for sid in range(4):
     spec = sample_scene(cfg, pool, tmpl, bundled_hdris(), 5, sid, 0)
-    spec.K[0][2] += (0.45 if sid % 2 else -0.45) * spec.width  # push objects off the image
-    spec.K[1][2] += 0.3 * spec.height
+    if sid < 3:  # push objects off the image; scene 3 stays as sampled
+        spec.K[0][2] += (0.45 if sid % 2 else -0.45) * spec.width
+        spec.K[1][2] += 0.3 * spec.height
     with tempfile.TemporaryDirectory() as tmp:
         r = SceneRenderer(spec, TextureSource.builtin(), tmp, 1)
         for o in spec.targets():
             full, total = r.full_silhouette(o.gt_id)
-            if not full.any():
-                continue
+            # references: the object alone on the whole image and on the whole expanded canvas
+            ref_full = r.label_pass(only=[r.objs[o.gt_id]]).id_map == o.gt_id + 1
+            assert np.array_equal(full, ref_full), (sid, o.gt_id, full.sum(), ref_full.sum())
             m = spec.truncation_margin
             mx, my = int(math.ceil(m * r.W)), int(math.ceil(m * r.H))
             K2 = r.K.copy()
@@ -184,18 +187,20 @@ for sid in range(3):
             ref = int((big.id_map == o.gt_id + 1).sum())
             assert total == ref, (sid, o.gt_id, total, ref)
             truncated += int(total > full.sum())
-print("TRUNCATED", truncated)
+            inside += int(0 < total == full.sum())
+print("TRUNCATED", truncated, "INSIDE", inside)
 """
 
 
-def test_truncation_window_counts_equal_the_expanded_canvas():
-    """The cheap truncation pass (a canvas cut to the object's projected box) counts exactly
-    the pixels of the whole expanded canvas, on objects pushed across the image border.
+def test_box_cut_silhouettes_equal_whole_canvas_passes():
+    """The full-silhouette pass on a canvas cut to the object's projected box gives exactly
+    the mask of a pass on the whole image and the pixel count of the whole expanded canvas,
+    for objects pushed across the image border and objects inside it.
     Runs in its own process: bpy must not be imported by the test process."""
     import subprocess
 
-    res = subprocess.run([sys.executable, "-c", _TRUNCATION_SCRIPT, str(TINY)], cwd=ROOT,
+    res = subprocess.run([sys.executable, "-c", _SILHOUETTE_SCRIPT, str(TINY)], cwd=ROOT,
                          capture_output=True, text=True, timeout=300)  # fmt: skip
     assert res.returncode == 0, res.stderr[-3000:]
-    line = [ln for ln in res.stdout.splitlines() if ln.startswith("TRUNCATED")][-1]
-    assert int(line.split()[1]) >= 1
+    line = [ln for ln in res.stdout.splitlines() if ln.startswith("TRUNCATED")][-1].split()
+    assert int(line[1]) >= 1 and int(line[3]) >= 1, line
