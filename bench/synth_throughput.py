@@ -109,6 +109,9 @@ def main() -> None:
         full_wall_s=full_wall,
         bare_wall_s=bare_wall,
         full_over_bare=full_wall / bare_wall,
+        # the same ratio inside the workers (all stages / the RGB stage of the same scenes):
+        # immune to the machine's speed drifting between the two phases, minutes apart
+        worker_total_over_rgb=stages.get("total", 0.0) / max(stages.get("rgb", 0.0), 1e-9),
         label_s_per_scene=labels,
         label_passes_per_scene=summary.label_passes_per_scene,
         stage_s_per_scene=stages,

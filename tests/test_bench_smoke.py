@@ -38,3 +38,4 @@ def test_train_speed_bench_smoke():
 def test_synth_throughput_bench_smoke():
     out = _run("synth_throughput.py")
     assert out["scenes_per_min"] > 0 and out["full_over_bare"] > 0
+    assert out["worker_total_over_rgb"] >= 1.0  # the RGB stage is a part of the total
