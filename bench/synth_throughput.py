@@ -64,6 +64,13 @@ def _memory_worker(args):
     return rss
 
 
+def _join(pool) -> None:
+    """Let the workers exit normally: Pool.__exit__ terminates them, and a terminated Blender
+    leaves its temporary folder (/tmp/blender_*) behind."""
+    pool.close()
+    pool.join()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", type=int, default=10)
@@ -94,6 +101,7 @@ def main() -> None:
         t0 = time.perf_counter()
         with ctx.Pool(args.workers) as pool:
             pool.map(_bare_worker, [(cfg, 0, c, str(Path(tmp) / "bare"), threads) for c in chunks])
+            _join(pool)
         bare_wall = time.perf_counter() - t0
         mem_cfg = load_config(None, {"resolution": (160, 120), "samples": 1,
                                      "targets_per_scene": (2, 2)})  # fmt: skip
@@ -101,6 +109,7 @@ def main() -> None:
             rss = pool.map(
                 _memory_worker, [(mem_cfg, 1, args.memory_scenes, str(Path(tmp) / "mem"))]
             )[0]
+            _join(pool)
     stages = summary.stage_seconds_per_scene
     labels = stages.get("silhouettes", 0) + stages.get("occlusion_search", 0)
     out.update(
