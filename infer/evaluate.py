@@ -32,7 +32,7 @@ import numpy as np
 
 from infer import predictions as preds
 from posecore import metrics, records
-from posecore.cuboid import add_keypoints
+from posecore.cuboid import add_keypoints, diagonal
 from posecore.records import RecordError
 
 
@@ -117,7 +117,7 @@ def _evaluate_frame(key, frame, im, info, kps, dets, gts) -> list[MatchedObject]
         cat_preds = sorted((o for o in im.objects if o.category == cat), key=lambda o: -o.score)
         dets[cat] += [metrics.Detection(key, o.score, o.cam_from_obj) for o in cat_preds]
         gts[cat] += [metrics.GroundTruth(key, g.cam_from_obj) for g in cat_gts]
-        diameter = float(np.linalg.norm(kps[cat].max(0) - kps[cat].min(0)))
+        diameter = diagonal(kps[cat].min(0), kps[cat].max(0))  # the cuboid's bounds
         matches = _match(cat_preds, cat_gts, kps[cat], max_add=diameter)
         for g, (rot, add) in zip(cat_gts, matches, strict=True):
             level = g.c2f.level if g.c2f is not None else None

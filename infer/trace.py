@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from posecore import metrics, records
-from posecore.cuboid import add_keypoints
+from posecore.cuboid import add_keypoints, diagonal
 from posecore.records import RecordError
 
 SCHEMA = "c2f-trace"
@@ -60,7 +60,7 @@ def read_trace(path: str | Path) -> dict[tuple[str, int, int], list[dict]]:
 
 def target_stages(events: list[dict], gt_pose: np.ndarray, category: str, keypoints) -> dict:
     """The stages (STAGES -> bool) and "lost" (one of LOST) of one target (gt_pose (4, 4))."""
-    diameter = float(np.linalg.norm(keypoints.max(0) - keypoints.min(0)))
+    diameter = diagonal(keypoints.min(0), keypoints.max(0))  # as c2f eval's matching gate
 
     def right(ev: dict) -> bool:
         if ev.get("category") not in (None, category):

@@ -54,7 +54,7 @@ class CuboidMesh:
     @property
     def diameter(self) -> float:
         """Length of the cuboid's space diagonal (the ADD-0.1d reference length)."""
-        return float(np.linalg.norm(self.extents))
+        return diagonal(self.lower, self.upper)
 
     @property
     def keypoints(self) -> np.ndarray:
@@ -163,6 +163,12 @@ def make_cuboid(lower, upper, n_vertices: int = 1100) -> CuboidMesh:
         lower=lower.copy(),
         upper=upper.copy(),
     )
+
+
+def diagonal(lower, upper) -> float:
+    """Length of the space diagonal of the box [lower, upper] (each (3,)): a category's
+    diameter, the ADD-0.1d reference length and the gate of `c2f eval`'s matching."""
+    return float(np.linalg.norm(as_array(upper, "upper", (3,)) - as_array(lower, "lower", (3,))))
 
 
 def add_keypoints(lower, upper) -> np.ndarray:

@@ -49,6 +49,7 @@ import numpy as np
 from tqdm import tqdm
 
 from posecore import pascal3d, records
+from posecore.cuboid import diagonal
 from posecore.imageops import LabelledImage, scale_augment, stratified_uniform
 from posecore.pascal3d import PASCAL3D_VIEWPORT
 from posecore.records import DatasetInfo, FrameRecord, GTInfo, ObjectRecord
@@ -172,10 +173,7 @@ def distance_bounds(
 
 
 def _category_diameters(info: DatasetInfo) -> dict[str, float]:
-    return {
-        name: float(np.linalg.norm(np.subtract(c.cuboid_upper, c.cuboid_lower)))
-        for name, c in info.categories.items()
-    }
+    return {name: diagonal(c.cuboid_lower, c.cuboid_upper) for name, c in info.categories.items()}
 
 
 def _map_bbox(

@@ -76,3 +76,13 @@ def test_bad_input():
         cuboid.cuboid_bounds([])
     with pytest.raises(ValueError, match=r"model_vertices\[0\]: expected shape"):
         cuboid.cuboid_bounds([np.zeros((3, 2))])
+
+
+def test_diagonal_known_value_and_bad_input():
+    """The one diameter definition: a 3-4-12 box has diagonal 13, whatever its offset; the
+    mesh's diameter is the same number; a wrong shape names the argument."""
+    assert cuboid.diagonal([1, 1, 1], [4, 5, 13]) == pytest.approx(13.0)
+    mesh = cuboid.make_cuboid([-2.0, -1.0, -0.7], [2.0, 1.0, 0.7], n_vertices=200)
+    assert mesh.diameter == pytest.approx(np.linalg.norm([4.0, 2.0, 1.4]))
+    with pytest.raises(ValueError, match="upper"):
+        cuboid.diagonal([0, 0, 0], [1, 1])
