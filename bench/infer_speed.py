@@ -3,7 +3,7 @@
 with proposals refined one by one vs batched, measured in the same run. Prints one JSON line.
 
 The feature maps of the coarse and fine timings are synthetic (rendered vertex features at
-known poses, infer.preview) so that the figures need no trained checkpoint; the network's
+known poses, testing.features) so that the figures need no trained checkpoint; the network's
 timing does not depend on its weights.
 
     python bench/infer_speed.py [--repeats 3] [--smoke]
@@ -24,11 +24,11 @@ import torch
 
 from infer.coarse import propose
 from infer.grid import GridConfig, build_cache
-from infer.preview import smooth_vertex_features, synthetic_feature_map
 from infer.refine import ImageScores, RefineConfig, refine
 from posecore import pascal3d
 from posecore.cuboid import make_cuboid
 from posecore.pascal3d import Viewpoint
+from testing.features import smooth_vertex_features, synthetic_feature_map
 
 
 def median_time(fn, repeats: int) -> float:

@@ -5,7 +5,7 @@ number of minutes. Prints one JSON line.
     python bench/train_speed.py [--smoke] [--data DIR] [--minutes M] [--out RUN]
                                 [--device cpu|cuda] [--skip-paper] [--steps N]
 
-Speed: a toy rendered dataset (train.toydata, 240 x 320 images) unless --data is given; the
+Speed: a toy rendered dataset (testing.toydata, 240 x 320 images) unless --data is given; the
 first steps (worker start, texture decoding) are excluded; images/s is the mean of the logged
 windows after them. paper.yaml on a CPU is measured with accumulate 1 (the throughput per
 image does not depend on it) and random ResNet-50 weights (ImageNet weights are not on disk
@@ -39,9 +39,9 @@ import torch  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from testing.toydata import write_toy_dataset  # noqa: E402
 from train.config import DataSource, TrainConfig, load_config  # noqa: E402
 from train.loop import train  # noqa: E402
-from train.toydata import write_toy_dataset  # noqa: E402
 
 
 def _preset(name: str) -> TrainConfig:

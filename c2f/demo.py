@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.closed_loop:
         import importlib
 
-        return importlib.import_module("infer.preview").main(["--out", args.out])
+        return importlib.import_module("infer.closed_loop").main(["--out", args.out])
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     plan = plan_for(args.minutes, args.tiny)

@@ -212,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
             traces.append({"split": sp, "scene_id": sid, "im_id": im_id, "image": str(path),
                            "events": trace.events})  # fmt: skip
         if args.viz:
-            from infer.viz import write_overlay
+            from infer.overlays import write_overlay
 
             gt = None
             if frame is not None and info is not None:

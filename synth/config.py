@@ -15,12 +15,10 @@ from typing import Any
 
 import yaml
 
+from posecore.levels import DEFAULT_LEVEL_BINS
 from posecore.pascal3d import PASCAL3D_CATEGORIES
 
 # The 12 categories the built-in shape generators provide: posecore.pascal3d.PASCAL3D_CATEGORIES.
-
-#: Default occlusion level bins (ARCHITECTURE.md): occ_ratio in [lo, hi).
-DEFAULT_LEVEL_BINS = {0: (0.0, 0.05), 1: (0.2, 0.4), 2: (0.4, 0.6), 3: (0.6, 0.8)}
 
 
 class ConfigError(ValueError):
@@ -239,12 +237,3 @@ def to_plain(cfg: SynthConfig) -> dict[str, Any]:
         return v
 
     return conv(dataclasses.asdict(cfg))
-
-
-def level_of(occ_ratio: float, bins: dict[int, tuple[float, float]]) -> int | None:
-    """The level whose [lo, hi) bin holds occ_ratio, or None between bins."""
-    for lvl in sorted(bins):
-        lo, hi = bins[lvl]
-        if lo <= occ_ratio < hi:
-            return lvl
-    return None

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from synth.config import SynthConfig
+from synth.generic_shapes import GENERIC_SHAPES, make_generic
 from synth.objects import Instance
-from synth.occluders import GENERIC_SHAPES, make_generic
 from synth.spec import MeshSource
 
 GENERIC_CATEGORY = "generic"

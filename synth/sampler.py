@@ -6,7 +6,7 @@ they rarely hide each other unless asked to), each turned to a random yaw; the c
 the group from a random azimuth and an elevation within the config's and the template's range,
 at the distance that gives the requested apparent size. Occluders aimed at a target start on
 the ray from the camera to it; their final offsets are searched by the renderer
-(synth.occlusion) to reach the target's occlusion level.
+(synth.occluder_placement) to reach the target's occlusion level.
 """
 
 from __future__ import annotations

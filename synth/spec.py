@@ -34,7 +34,7 @@ class MeshSource:
     """Where an object's geometry comes from; the worker rebuilds the mesh from it.
 
     kind: "builtin" (synth.shapes.make_instance(category, seed)), "user" (a mesh file under
-    the user's mesh folder, `path`), or "generic" (synth.occluders.make_generic(shape, seed)).
+    the user's mesh folder, `path`), or "generic" (synth.generic_shapes.make_generic(shape, seed)).
     """
 
     kind: str

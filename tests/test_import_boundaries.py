@@ -1,5 +1,5 @@
-"""posecore, train, infer and the bpy-free parts of synth import with bpy blocked, and the
-dependency directions of ARCHITECTURE.md hold."""
+"""posecore, datasets, train, infer, testing and the bpy-free parts of synth import with bpy
+blocked, and the dependency directions of docs/design.md ("Layout and import rules") hold."""
 
 import ast
 import pathlib
@@ -7,7 +7,7 @@ import subprocess
 import sys
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-PACKAGES = ("posecore", "synth", "train", "infer", "c2f")
+PACKAGES = ("posecore", "datasets", "synth", "train", "infer", "testing", "c2f")
 
 SCRIPT = """
 import importlib, pkgutil, sys
@@ -51,9 +51,13 @@ def test_posecore_top_level_imports_no_torch():
 
 ALLOWED = {
     "posecore": set(),
-    "synth": {"posecore"},
-    "train": {"posecore"},
-    "infer": {"posecore", "train"},
+    "datasets": {"posecore"},
+    "synth": {"posecore", "datasets"},
+    "train": {"posecore", "datasets"},
+    # infer.closed_loop (`c2f demo --closed-loop`) renders its known-answer feature maps with
+    # testing.features, the same ones the infer tests use.
+    "infer": {"posecore", "train", "testing"},
+    "testing": {"posecore"},
     "c2f": {"posecore"},  # plus lazy importlib dispatch, which ast does not see
 }
 

@@ -10,8 +10,8 @@ train` loads no torch (train.cli sets OpenMP's wait policy before torch is loade
     TrainConfig, load_config                                            (train.config)
     train                                                               (train.loop)
 
-Modules: config, data, backbones, memory, loss, loop, evaluate, checkpoint, distributed,
-toydata, cli.
+Modules: config, data, backbones, memory, loss, loop, validation, checkpoint, distributed,
+cli.
 """
 
 from __future__ import annotations

@@ -8,15 +8,14 @@ beside every run as plain data (`to_dict` -> yaml.safe_dump) and inside every ch
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import types
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
+from posecore.config import ConfigError, from_plain, read_yaml, set_field, to_plain
+from posecore.config import leaf_fields as _leaf_fields
+from posecore.config import option as _f
 
 #: the network's canvas sides must be multiples of this (its deepest stride)
 CANVAS_MULTIPLE = 32
@@ -38,17 +37,6 @@ __all__ = [
     "set_field",
     "to_dict",
 ]
-
-
-class ConfigError(ValueError):
-    """A configuration file or flag is malformed; the message names the key."""
-
-
-def _f(default: Any, help: str, **kw: Any) -> Any:
-    """A dataclass field with its documentation (shown by `c2f train --help`)."""
-    if isinstance(default, list | dict):
-        return field(default_factory=lambda d=default: type(d)(d), metadata={"help": help}, **kw)
-    return field(default=default, metadata={"help": help}, **kw)
 
 
 @dataclass
@@ -231,141 +219,24 @@ class TrainConfig:
 
 def to_dict(cfg: Any) -> Any:
     """A config dataclass -> nested dicts / lists / scalars (yaml.safe_dump-able)."""
-    if dataclasses.is_dataclass(cfg):
-        return {f.name: to_dict(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)}
-    if isinstance(cfg, list | tuple):
-        return [to_dict(x) for x in cfg]
-    return cfg
+    return to_plain(cfg)
 
 
-def _resolve_type(owner: type, name: str) -> Any:
-    return typing.get_type_hints(owner)[name]
-
-
-def _coerce(value: Any, tp: Any, where: str) -> Any:
-    """Check / convert a plain value to the annotated type `tp` (ConfigError naming `where`)."""
-    origin = typing.get_origin(tp)
-    if dataclasses.is_dataclass(tp):
-        if not isinstance(value, dict):
-            raise ConfigError(f"{where}: expected a mapping, got {type(value).__name__}")
-        return _from_dict(tp, value, where)
-    if origin in (list, typing.List):  # noqa: UP006
-        (item,) = typing.get_args(tp)
-        if not isinstance(value, list | tuple):
-            raise ConfigError(f"{where}: expected a list, got {type(value).__name__}")
-        return [_coerce(v, item, f"{where}[{i}]") for i, v in enumerate(value)]
-    if origin in (typing.Union, types.UnionType):
-        args = typing.get_args(tp)
-        if value is None and type(None) in args:
-            return None
-        for a in args:
-            if a is type(None):
-                continue
-            try:
-                return _coerce(value, a, where)
-            except ConfigError:
-                pass
-        raise ConfigError(f"{where}: expected {tp}, got {value!r}")
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where}: expected true or false, got {value!r}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            if isinstance(value, float) and value.is_integer():
-                return int(value)
-            raise ConfigError(f"{where}: expected an integer, got {value!r}")
-        return value
-    if tp is float:
-        if isinstance(value, str):
-            # YAML 1.1 reads "1e-4" (no dot) as a string; accept it as the number it means.
-            try:
-                return float(value)
-            except ValueError:
-                pass
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{where}: expected a number, got {value!r}")
-        return float(value)
-    if tp is str:
-        if value is None:
-            return ""
-        if not isinstance(value, str):
-            raise ConfigError(f"{where}: expected a string, got {value!r}")
-        return value
-    raise ConfigError(f"{where}: unsupported field type {tp}")
-
-
-def _from_dict(cls: type, data: dict, where: str) -> Any:
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {unknown}; expected some of {sorted(names)}")
-    kwargs = {k: _coerce(v, _resolve_type(cls, k), f"{where}.{k}") for k, v in data.items()}
-    return cls(**kwargs)
-
-
-def from_dict(data: dict, where: str = "config") -> TrainConfig:
+def from_dict(data: Any, where: str = "config") -> TrainConfig:
     """Plain nested dicts (a YAML preset or a checkpoint's config) -> TrainConfig; missing keys
-    take their defaults, unknown keys raise ConfigError."""
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{where}: expected a mapping at the top, got {type(data).__name__}")
-    cfg = _from_dict(TrainConfig, data, where)
-    return cfg
+    take their defaults, unknown keys and wrong types raise ConfigError (posecore.config)."""
+    return from_plain(TrainConfig, data, where)
 
 
 def load_config(path: str | Path) -> TrainConfig:
     """Read a YAML preset (safe loader) into TrainConfig."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: config file not found") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: invalid YAML: {exc}") from None
-    return from_dict(data or {}, where=str(path))
+    return from_dict(read_yaml(path), where=str(path))
 
 
-# --------------------------------------------------------------------------- flags
-
-
-def leaf_fields(cls: type = TrainConfig, prefix: str = "") -> list[tuple[str, Any, str]]:
-    """(dotted name, type, help) of every scalar or list field, e.g. ("optim.lr", float, ...).
-    data.sources is left out: the CLI sets it with --data."""
-    out = []
-    for f in dataclasses.fields(cls):
-        tp = _resolve_type(cls, f.name)
-        name = f"{prefix}{f.name}"
-        if dataclasses.is_dataclass(tp):
-            out += leaf_fields(tp, name + ".")
-        elif name != "data.sources":
-            out.append((name, tp, f.metadata.get("help", "")))
-    return out
-
-
-def set_field(cfg: TrainConfig, dotted: str, text: str) -> None:
-    """Set a leaf field from a command-line string (parsed as YAML, then type-checked)."""
-    parts = dotted.split(".")
-    obj: Any = cfg
-    for p in parts[:-1]:
-        if not hasattr(obj, p):
-            raise ConfigError(f"--{dotted}: no such config field")
-        obj = getattr(obj, p)
-    if not dataclasses.is_dataclass(obj) or parts[-1] not in {
-        f.name for f in dataclasses.fields(obj)
-    }:
-        raise ConfigError(f"--{dotted}: no such config field")
-    try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError:
-        value = text
-    tp = _resolve_type(type(obj), parts[-1])
-    if tp is str and not isinstance(value, str):
-        value = text  # "none", "1e-4" and the like stay strings for string fields
-    setattr(obj, parts[-1], _coerce(value, tp, f"--{dotted}"))
+def leaf_fields() -> list[tuple[str, Any, str]]:
+    """(dotted name, type, help) of every scalar or list field of TrainConfig, e.g.
+    ("optim.lr", float, ...). data.sources is left out: the CLI sets it with --data."""
+    return _leaf_fields(TrainConfig, skip=("data.sources",))
 
 
 def parse_data_source(text: str) -> DataSource:

@@ -41,9 +41,9 @@ from train.data import (
     make_loader,
     validation_keys,
 )
-from train.evaluate import correspondence_accuracy
 from train.loss import batch_contrastive_loss
 from train.memory import MeshStats, NeuralMeshBank, neighbour_mask
+from train.validation import correspondence_accuracy
 
 __all__ = ["RESUME_OVERRIDABLE", "TrainResult", "lr_at", "train"]
 

@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 
 from posecore import camera, pascal3d, records, se3
+from posecore.levels import level_of
 from posecore.records import C2FInfo, CameraRecord, FrameRecord, ObjectRecord
 from synth.blender import passes
 from synth.blender import scene as bscene
-from synth.config import level_of
-from synth.occlusion import (
+from synth.occluder_placement import (
     Placement,
     bisect_offset,
     hull_mask,

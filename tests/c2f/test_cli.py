@@ -16,30 +16,24 @@ def test_help_lists_subcommands(capsys):
         "train",
         "infer",
         "eval",
+        "viz",
         "demo",
     ):
         assert name in out
 
 
-def test_unimplemented_subcommand_exits_2(capsys):
-    unimplemented = [k for k, (target, _) in cli.COMMANDS.items() if target is None]
-    for name in unimplemented:
-        assert cli.main([name]) == 2
-        assert "not available yet" in capsys.readouterr().err
-
-
-def test_unknown_subcommand_exits_2(capsys):
+def test_unknown_or_missing_subcommand_exits_2(capsys):
     assert cli.main(["frobnicate"]) == 2
     assert "unknown subcommand" in capsys.readouterr().err
+    assert cli.main([]) == 2
 
 
 def test_every_target_resolves():
     import importlib
 
     for name, (target, _) in cli.COMMANDS.items():
-        if target:
-            mod, func = target.split(":")
-            assert callable(getattr(importlib.import_module(mod), func)), name
+        mod, func = target.split(":")
+        assert callable(getattr(importlib.import_module(mod), func)), name
 
 
 def test_console_script_runs():
@@ -49,9 +43,7 @@ def test_console_script_runs():
 
 def test_every_subcommand_help_renders(capsys):
     # argparse formats help strings with %-interpolation: a stray "%" crashes --help only
-    for name, (target, _) in cli.COMMANDS.items():
-        if not target:
-            continue
+    for name in cli.COMMANDS:
         try:
             code = cli.main([name, "--help"])
         except SystemExit as exc:

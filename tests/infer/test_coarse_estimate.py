@@ -10,11 +10,11 @@ from infer import grid as grid_module
 from infer.coarse import CoarseConfig, GridScorer, peaks
 from infer.estimate import CategoryModel, EstimateConfig, compete, estimate
 from infer.grid import GridConfig, build_cache
-from infer.preview import smooth_vertex_features, synthetic_feature_map
 from posecore import metrics, pascal3d
 from posecore.cuboid import make_cuboid
 from posecore.diff import transform_points, vertex_visibility
 from posecore.pascal3d import Viewpoint
+from testing.features import smooth_vertex_features, synthetic_feature_map
 
 H, W = 40, 56
 K = np.array([[375.0, 0, 27.5], [0, 375.0, 19.5], [0, 0, 1]])

@@ -17,9 +17,9 @@ from infer import predictions as preds
 from infer.cli import main
 from infer.predictor import InferConfig, Predictor
 from posecore import records
+from testing.toydata import write_toy_dataset
 from train.config import DataSource, load_config
 from train.loop import train
-from train.toydata import write_toy_dataset
 
 from ..train.conftest import TINY
 

@@ -10,7 +10,6 @@ from infer import predictions as preds
 from infer.evaluate import evaluate
 from infer.evaluate import main as eval_main
 from infer.landscape import loss_landscape, plot_landscape
-from infer.preview import smooth_vertex_features, synthetic_feature_map
 from infer.refine import ImageScores
 from posecore import pascal3d, records, se3
 from posecore.cuboid import make_cuboid
@@ -24,6 +23,7 @@ from posecore.records import (
     ModelInfo,
     ObjectRecord,
 )
+from testing.features import smooth_vertex_features, synthetic_feature_map
 
 
 def test_landscape_minimum_at_the_true_pose(tmp_path):

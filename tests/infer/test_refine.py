@@ -3,11 +3,11 @@
 import numpy as np
 import torch
 
-from infer.preview import smooth_vertex_features, synthetic_feature_map
 from infer.refine import ImageScores, RefineConfig, refine, render_and_compare_loss
 from posecore import metrics, se3
 from posecore.cuboid import make_cuboid
 from posecore.diff import rasterize, render_features, transform_points
+from testing.features import smooth_vertex_features, synthetic_feature_map
 
 
 def setup(rng):

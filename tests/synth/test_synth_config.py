@@ -4,9 +4,8 @@ import numpy as np
 import pytest
 
 from c2f import cli
-from synth import config
 from synth.config import ConfigError, load_config
-from synth.occlusion import bisect_offset, measure
+from synth.occluder_placement import bisect_offset, measure
 
 
 @pytest.mark.parametrize(
@@ -40,16 +39,6 @@ def test_cli_reports_config_errors_with_exit_2(tmp_path, capsys):
     assert code == 2
     assert "categories: unknown" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()  # nothing written
-
-
-def test_level_of_bins():
-    bins = config.DEFAULT_LEVEL_BINS
-    assert config.level_of(0.0, bins) == 0
-    assert config.level_of(0.049, bins) == 0
-    assert config.level_of(0.1, bins) is None
-    assert config.level_of(0.2, bins) == 1
-    assert config.level_of(0.79, bins) == 3
-    assert config.level_of(0.85, bins) is None
 
 
 def test_measure_known_values():

@@ -146,7 +146,7 @@ def test_other_config_refused_on_resume(dataset):
 
 
 def test_c2f_check_accepts_the_rendered_dataset(dataset):
-    from synth.check import check_dataset
+    from datasets.check import check_dataset
 
     out, _, _ = dataset
     defects = check_dataset(out)

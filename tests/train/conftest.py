@@ -11,8 +11,8 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import pytest
 
+from testing.toydata import write_toy_dataset
 from train.config import DataSource, TrainConfig, load_config
-from train.toydata import write_toy_dataset
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = ROOT / "configs" / "train" / "tiny.yaml"

@@ -12,6 +12,7 @@ import torch
 from posecore import imageops, records
 from posecore.cuboid import mirror_vertex_map
 from posecore.diff import transform_points, vertex_visibility
+from testing.toydata import write_toy_dataset
 from train.config import DataConfig, DataSource
 from train.data import (
     DataError,
@@ -23,7 +24,6 @@ from train.data import (
     color_jitter,
 )
 from train.memory import NeuralMeshBank
-from train.toydata import write_toy_dataset
 
 
 def _dataset(cfg, train_mode=True, part="train"):

@@ -58,10 +58,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from posecore import records
-from posecore.records import DatasetInfo, FrameRecord, ObjectRecord
-from synth.config import DEFAULT_LEVEL_BINS, level_of
-from synth.derive import (
+from datasets.derive import (
     InputError,
     SourceImage,
     c2f_or_default,
@@ -80,6 +77,9 @@ from synth.derive import (
     write_header_last,
     write_image_files,
 )
+from posecore import records
+from posecore.levels import DEFAULT_LEVEL_BINS, level_of
+from posecore.records import DatasetInfo, FrameRecord, ObjectRecord
 
 __all__ = [
     "BACKGROUND_BINS",

@@ -1,7 +1,6 @@
 """Tiny box datasets for the `c2f augment` / `c2f occlude` tests, written with posecore.records.
 
-Loaded by path from the test modules (pytest runs with --import-mode=importlib, so test folders
-are not packages). Masks are rendered with the project's rasterizer: a box (the category
+Masks are rendered with the project's rasterizer: a box (the category
 cuboid) at known poses; full masks from each box alone, visible masks by z-buffer.
 """
 
@@ -15,6 +14,7 @@ import torch
 
 from posecore import cuboid, pascal3d, records
 from posecore.diff import rasterize
+from posecore.levels import DEFAULT_LEVEL_BINS, level_of
 from posecore.records import (
     C2FInfo,
     CameraRecord,
@@ -25,7 +25,6 @@ from posecore.records import (
     ModelInfo,
     ObjectRecord,
 )
-from synth.config import DEFAULT_LEVEL_BINS, level_of
 
 LOWER = np.array([-0.5, -0.3, -0.25])
 UPPER = np.array([0.5, 0.3, 0.25])

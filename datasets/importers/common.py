@@ -30,7 +30,7 @@ import numpy as np
 from posecore import records
 from posecore.records import RecordError
 
-logger = logging.getLogger("synth.importers")
+logger = logging.getLogger("datasets.importers")
 
 #: Image file extensions the importers copy as they are (bytes unchanged).
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg")

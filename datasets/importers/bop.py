@@ -16,7 +16,7 @@ camera's depth_scale is 1). Per object scene_gt_c2f.json gets the category from 
 (role "target"); objects whose obj_id is not in the map keep their place as occluders (role
 "occluder", category "other", whose cuboid covers all unmapped models). occ_ratio =
 1 - px_count_visib / px_count_all where scene_gt_info exists, with the level of the default
-bins (synth.config.DEFAULT_LEVEL_BINS); trunc_ratio is unknown (None).
+bins (posecore.levels.DEFAULT_LEVEL_BINS); trunc_ratio is unknown (None).
 
 The object frames are BOP's (often origin at the model centre, axes arbitrary): dataset.json
 keeps the default up / front axes (+z / -y), which a BOP model need not follow.
@@ -33,12 +33,7 @@ import cv2
 import numpy as np
 import trimesh
 
-from posecore import records
-from posecore.conventions import METRES_PER_BOP_UNIT
-from posecore.cuboid import cuboid_bounds
-from posecore.records import C2FInfo, CategoryInfo, DatasetInfo, ModelInfo, RecordError
-from synth.config import DEFAULT_LEVEL_BINS, level_of
-from synth.importers.common import (
+from datasets.importers.common import (
     IMAGE_EXTENSIONS,
     DatasetImportError,
     ImportSummary,
@@ -48,6 +43,11 @@ from synth.importers.common import (
     read_image_file,
     remove_stale_scenes,
 )
+from posecore import records
+from posecore.conventions import METRES_PER_BOP_UNIT
+from posecore.cuboid import cuboid_bounds
+from posecore.levels import DEFAULT_LEVEL_BINS, level_of
+from posecore.records import C2FInfo, CategoryInfo, DatasetInfo, ModelInfo, RecordError
 
 #: Category of the objects not in the category map (written as occluders).
 OTHER_CATEGORY = "other"

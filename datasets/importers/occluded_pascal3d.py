@@ -14,7 +14,7 @@ f = foreground level 1-3 (20-40 / 40-60 / 60-80 % of the object occluded), b = b
 level 1-3 (0-20 / 20-40 / 40-60 % of the rest); FGL0_BGL0 (unoccluded) where present. The
 labels come from the matching PASCAL3D+ annotation Annotations/<cls>_imagenet/<name>.mat
 (--pascal3d-root), converted exactly as `c2f import pascal3d` does (same obj_ids, models,
-dataset.json categories, conventions: see synth.importers.pascal3d).
+dataset.json categories, conventions: see datasets.importers.pascal3d).
 
 Written per object: mask = the object mask (full silhouette inside the image), mask_visib =
 mask minus the occluder mask, occ_ratio = (|mask| - |mask_visib|) / |mask| (the measure the
@@ -35,8 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from posecore import records
-from synth.importers.common import (
+from datasets.importers.common import (
     DatasetImportError,
     ImportSummary,
     existing_scene,
@@ -45,22 +44,23 @@ from synth.importers.common import (
     progress,
     remove_stale_scenes,
 )
-from synth.importers.pascal3d import (
+from datasets.importers.pascal3d import (
     PASCAL3D_VIEWPORT,
     AnnotationError,
-    _check_split,
-    _Context,
-    _convert_item,
-    _Converted,
-    _finish,
-    _Item,
-    _pascal3d_categories,
-    _rel,
-    _Skip,
-    _unprefixed,
+    Context,
+    Converted,
+    Item,
+    Skip,
+    check_split,
+    convert_item,
+    finish,
     load_cad_table,
+    pascal3d_categories,
+    relative_name,
+    unprefixed,
     write_models_and_info,
 )
+from posecore import records
 
 FOLDER_RE = re.compile(r"^(?P<cls>[a-z]+)FGL(?P<fg>\d)_BGL(?P<bg>\d)$")
 
@@ -168,7 +168,7 @@ def import_occluded_pascal3d(
             PASCAL3D+ release, or a requested category / level is missing.
     """
     root, p3d, out = Path(root), Path(pascal3d_root), Path(out)
-    _check_split(split)
+    check_split(split)
     folders = _folders(root)
     present = sorted({c for c, _, _, _ in folders})
     if categories is not None:
@@ -178,7 +178,7 @@ def import_occluded_pascal3d(
                     f"{root / 'annotations' / (c + 'FGL*_BGL*')}: category {c!r} is not in "
                     f"this OccludedPASCAL3D+ folder (available: {present})"
                 )
-    cats = _pascal3d_categories(p3d, "imagenet", sorted(set(categories or present)))
+    cats = pascal3d_categories(p3d, "imagenet", sorted(set(categories or present)))
     folders = [
         f
         for f in folders
@@ -217,7 +217,7 @@ def import_occluded_pascal3d(
         "splits": splits,
     }
     write_models_and_info(out, table, name, unit, generator)
-    ctx = _Context(p3d, "pascal3d", table, frozenset(cats), PASCAL3D_VIEWPORT, summary, False)
+    ctx = Context(p3d, "pascal3d", table, frozenset(cats), PASCAL3D_VIEWPORT, summary, False)
     keep = set()
     for scene_id, (cls, fg, bg, folder, npz) in enumerate(
         progress(items, len(items), "import occluded-pascal3d")
@@ -228,7 +228,7 @@ def import_occluded_pascal3d(
             continue
         try:
             conv, full, visible = _convert(root, p3d, ctx, cls, fg, bg, folder, npz)
-        except _Skip as s:
+        except Skip as s:
             summary.skip(s.path, s.reason)
             continue
         frame = conv.frame
@@ -245,31 +245,31 @@ def import_occluded_pascal3d(
         else:
             summary.labelled += 1
     summary.removed_stale = remove_stale_scenes(out, split, keep)
-    _finish(out, table, name, unit, generator, splits, split, summary, "annotations/*.npz")
+    finish(out, table, name, unit, generator, splits, split, summary, "annotations/*.npz")
     return summary
 
 
 def _convert(
-    root: Path, p3d: Path, ctx: _Context, cls: str, fg: int, bg: int, folder: str, npz: Path
-) -> tuple[_Converted, np.ndarray, np.ndarray]:
-    """The converted image with its (full, visible) masks (H, W) bool; raises _Skip."""
+    root: Path, p3d: Path, ctx: Context, cls: str, fg: int, bg: int, folder: str, npz: Path
+) -> tuple[Converted, np.ndarray, np.ndarray]:
+    """The converted image with its (full, visible) masks (H, W) bool; raises Skip."""
     try:
         ann = load_occlusion_annotation(npz)
     except AnnotationError as exc:
-        raise _Skip(npz, f"bad annotation: {_unprefixed(exc, npz)}") from None
+        raise Skip(npz, f"bad annotation: {unprefixed(exc, npz)}") from None
     # `source` is a path on the authors' machine; only its file name links to PASCAL3D+.
     stem = Path(ann.source.replace("\\", "/")).stem or npz.stem
     mat = p3d / "Annotations" / f"{cls}_imagenet" / f"{stem}.mat"
-    item = _Item(stem, ((mat, frozenset({cls})),), (root / "images" / folder,))
-    conv = _convert_item(item, ctx)
+    item = Item(stem, ((mat, frozenset({cls})),), (root / "images" / folder,))
+    conv = convert_item(item, ctx)
     frame = conv.frame
     if len(frame.objects) != 1:
-        raise _Skip(
+        raise Skip(
             mat,
             f"ambiguous: {len(frame.objects)} objects of {cls!r} for one object mask ({npz.name})",
         )
     if ann.mask.shape != (conv.height, conv.width):
-        raise _Skip(
+        raise Skip(
             npz,
             f"bad annotation: mask shape {ann.mask.shape} differs from the image's "
             f"{(conv.height, conv.width)}",
@@ -283,8 +283,8 @@ def _convert(
     assert c2f is not None
     c2f.occ_ratio = (n_full - int(visible.sum())) / n_full if n_full else None
     c2f.level = fg if fg in (0, 1, 2, 3) else None
-    c2f.extra["source"]["image"] = _rel(conv.image_path, root)
-    c2f.extra["source"]["occlusion_annotation"] = _rel(npz, root)
+    c2f.extra["source"]["image"] = relative_name(conv.image_path, root)
+    c2f.extra["source"]["occlusion_annotation"] = relative_name(npz, root)
     c2f.extra["occluded_pascal3d"] = {
         "fg_level": fg,
         "bg_level": bg,

@@ -48,14 +48,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from posecore import pascal3d, records
-from posecore.cuboid import diagonal
-from posecore.imageops import LabelledImage, scale_augment, stratified_uniform
-from posecore.pascal3d import PASCAL3D_VIEWPORT
-from posecore.records import DatasetInfo, FrameRecord, GTInfo, ObjectRecord
-from posecore.textures import TextureSource
-from synth.config import DEFAULT_LEVEL_BINS, level_of
-from synth.derive import (
+from datasets.derive import (
     InputError,
     SourceImage,
     c2f_or_default,
@@ -75,6 +68,13 @@ from synth.derive import (
     write_header_last,
     write_image_files,
 )
+from posecore import pascal3d, records
+from posecore.cuboid import diagonal
+from posecore.imageops import LabelledImage, scale_augment, stratified_uniform
+from posecore.levels import DEFAULT_LEVEL_BINS, level_of
+from posecore.pascal3d import PASCAL3D_VIEWPORT
+from posecore.records import DatasetInfo, FrameRecord, GTInfo, ObjectRecord
+from posecore.textures import TextureSource
 
 __all__ = ["AugmentConfig", "AugmentSummary", "distance_bounds", "main", "run"]
 

@@ -13,7 +13,7 @@ What is checked, per file (each problem is a `Defect` naming the file, relative 
   between the objects of an image; no mask file without an object.
 * Ratios: scene_gt_info px counts, bbox_visib and visib_fract agree with the masks;
   occ_ratio = (|mask| - |mask_visib|) / |mask| (or 1 - visib_fract without masks); level is
-  the bin of occ_ratio (synth.config.DEFAULT_LEVEL_BINS, or the bins dataset.json's generator
+  the bin of occ_ratio (posecore.levels.DEFAULT_LEVEL_BINS, or the bins dataset.json's generator
   recorded: generator.level_bins or config.occlusion.bins, through source.generator for
   derived datasets).
 * Labels project onto masks: each labelled object with a full mask is rasterized at its pose
@@ -38,9 +38,9 @@ import numpy as np
 
 from posecore import records
 from posecore.conventions import METRES_PER_BOP_UNIT
+from posecore.levels import DEFAULT_LEVEL_BINS, level_of
 from posecore.pascal3d import to_cam_from_obj
 from posecore.records import DatasetInfo, FrameRecord, ObjectRecord, RecordError
-from synth.config import DEFAULT_LEVEL_BINS, level_of
 
 #: IoU of a model's projection with the full mask, for exact models and approximate ones.
 MIN_IOU, MIN_IOU_APPROXIMATE = 0.9, 0.5
@@ -602,7 +602,7 @@ def run_check(
     Args:
         project: rasterize labelled objects and compare with their full masks.
         level_bins: occlusion level bins {level: (lo, hi)} (default: those recorded in
-            dataset.json's generator, else synth.config.DEFAULT_LEVEL_BINS).
+            dataset.json's generator, else posecore.levels.DEFAULT_LEVEL_BINS).
         min_iou: model projection IoU threshold (default 0.9, or 0.5 for approximate models).
         show_progress: a progress bar over scenes (when stderr is a terminal).
     """

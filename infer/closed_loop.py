@@ -1,10 +1,9 @@
-"""`c2f demo` until the full demo lands: a closed loop through the renderer and the fine stage.
+"""`c2f demo --closed-loop`: a closed loop through the renderer and the fine stage, no learning.
 
-No learning: each cuboid vertex gets a unit feature that varies smoothly over the surface
-(random Fourier features of its 3D position, as learned features do), a feature map is rendered
-from them at a known pose (PASCAL3D+ camera at stride 8), noise is added, a block of the object
-is replaced by clutter (an occluder), and the fine stage recovers the pose from a perturbed
-start. Writes DIR/report.md and DIR/closed_loop.png with the figures of this run.
+Each cuboid vertex gets a smooth unit feature (testing.features), a feature map is rendered
+from them at a known pose (PASCAL3D+ camera at stride 8) with noise and, in every other trial,
+a block of the object replaced by clutter (an occluder); the fine stage recovers the pose from
+a start 10-15 degrees off. Writes DIR/report.md and DIR/closed_loop.png (this run's figures).
 """
 
 from __future__ import annotations
@@ -21,52 +20,10 @@ import torch
 from infer.refine import ImageScores, RefineConfig, refine
 from posecore import metrics, pascal3d, se3
 from posecore.cuboid import make_cuboid
-from posecore.diff import rasterize, render_features, transform_points
 from posecore.pascal3d import Viewpoint
+from testing.features import smooth_vertex_features, synthetic_feature_map
 
 STRIDE = 8
-
-
-def smooth_vertex_features(
-    vertices: np.ndarray, channels: int, seed: int, length: float = 0.2
-) -> torch.Tensor:
-    """Unit features (V, C) varying smoothly over the surface: random Fourier features of the
-    vertex positions (V, 3) with a correlation length of `length` object units, so that a pose
-    a few degrees off still overlaps in feature space (learned features are smooth likewise)."""
-    g = torch.Generator().manual_seed(seed)
-    freqs = torch.randn(3, channels, generator=g) / length
-    phase = 2 * math.pi * torch.rand(channels, generator=g)
-    pos = torch.as_tensor(vertices, dtype=torch.float32)
-    return torch.nn.functional.normalize(torch.cos(pos @ freqs + phase), dim=1)
-
-
-def synthetic_feature_map(mesh, vertex_features, cam_from_obj, K, size, rng, noise, occlude):
-    """Features (C, H, W) of one or several objects (cam_from_obj (4, 4) or a list of them,
-    the nearest surface winning each pixel): rendered vertex features + noise, clutter-like
-    features elsewhere and in an occluded block covering the right `occlude` share of the
-    objects' image extent. Returns (features, clutter mean (C,), full masks (N, H, W),
-    visible masks (N, H, W))."""
-    poses = [cam_from_obj] if np.ndim(cam_from_obj) == 2 else list(cam_from_obj)
-    C = vertex_features.shape[1]
-    H, W = size
-    g = torch.Generator().manual_seed(int(rng.integers(2**31)))
-    clutter_dir = torch.nn.functional.normalize(torch.randn(C, generator=g), dim=0)
-    fmap = clutter_dir[:, None, None] + 0.06 * torch.randn(C, H, W, generator=g)
-    T = torch.tensor(np.stack(poses), dtype=torch.float32)
-    vc = transform_points(T[:, :3, :3], T[:, :3, 3], torch.tensor(mesh.vertices).float())
-    frag = rasterize(vc, torch.tensor(mesh.faces), torch.tensor(K).float(), size)
-    feats = render_features(frag, vertex_features)  # (N, C, H, W)
-    depth = torch.where(frag.mask, frag.zbuf, torch.full_like(frag.zbuf, float("inf")))
-    front = depth.argmin(0)
-    visible = frag.mask & (torch.arange(len(poses))[:, None, None] == front[None])
-    if occlude > 0:
-        cols = torch.nonzero(frag.mask.any(0).any(0)).flatten()
-        cut = int(cols.max() - occlude * (cols.max() - cols.min()))
-        visible[:, :, cut:] = False
-    for i in range(len(poses)):
-        obj = feats[i] + noise * torch.randn(C, H, W, generator=g)
-        fmap = torch.where(visible[i][None], obj, fmap)
-    return torch.nn.functional.normalize(fmap, dim=0), clutter_dir, frag.mask, visible
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -144,11 +101,6 @@ def main(argv: list[str] | None = None) -> int:
     print(f"recovered {ok}/{len(rows)} poses within 5 deg and 2% distance")
     print(f"report: {out / 'report.md'}")
     return 0
-
-
-def _deg_error(a: np.ndarray, b: np.ndarray) -> float:
-    """Rotation error in degrees between the rotations of two poses (4, 4)."""
-    return math.degrees(float(metrics.rotation_error(a[:3, :3], b[:3, :3])))
 
 
 def _write_report(out: Path, rows: list[dict], total: float) -> None:

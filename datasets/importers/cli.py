@@ -12,7 +12,7 @@ import logging
 import sys
 from pathlib import Path
 
-from synth.importers.common import DatasetImportError, ImportSummary, logger
+from datasets.importers.common import DatasetImportError, ImportSummary, logger
 
 
 def _names(text: str) -> list[str]:
@@ -104,7 +104,7 @@ class _TqdmHandler(logging.Handler):
 def run(args: argparse.Namespace) -> ImportSummary:
     """Run the import that `args` (from build_parser) describe."""
     if args.source == "pascal3d":
-        from synth.importers.pascal3d import import_pascal3d
+        from datasets.importers.pascal3d import import_pascal3d
 
         return import_pascal3d(
             args.root,
@@ -115,7 +115,7 @@ def run(args: argparse.Namespace) -> ImportSummary:
             overwrite=args.overwrite,
         )
     if args.source == "objectnet3d":
-        from synth.importers.pascal3d import import_objectnet3d
+        from datasets.importers.objectnet3d import import_objectnet3d
 
         return import_objectnet3d(
             args.root,
@@ -125,7 +125,7 @@ def run(args: argparse.Namespace) -> ImportSummary:
             overwrite=args.overwrite,
         )
     if args.source == "occluded-pascal3d":
-        from synth.importers.occluded_pascal3d import import_occluded_pascal3d
+        from datasets.importers.occluded_pascal3d import import_occluded_pascal3d
 
         return import_occluded_pascal3d(
             args.root,
@@ -137,7 +137,7 @@ def run(args: argparse.Namespace) -> ImportSummary:
             bg_levels=args.bg_levels,
             overwrite=args.overwrite,
         )
-    from synth.importers.bop import import_bop, parse_category_map
+    from datasets.importers.bop import import_bop, parse_category_map
 
     return import_bop(
         args.root,

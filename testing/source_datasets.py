@@ -1,4 +1,4 @@
-"""Tiny source datasets in their authors' own layouts, built at test time.
+"""Tiny source datasets in their authors' own layouts, built at test time (for the importer tests).
 
 * PASCAL3D+ release: Annotations/<cls>_<subset>/*.mat written with scipy.io.savemat as a
   `record` struct (filename, size, objects struct array with class, bbox, viewpoint, ...),
@@ -24,7 +24,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import pytest
 import scipy.io
 import trimesh
 from scipy.spatial import ConvexHull
@@ -433,44 +432,3 @@ def build_bop(root: Path) -> dict:
     (scene / "scene_gt.json").write_text(json.dumps({"0": gts}))
     (scene / "scene_gt_info.json").write_text(json.dumps({"0": infos}))
     return {"full": full, "visib": visib, "poses": poses, "depth": depth}
-
-
-@pytest.fixture(scope="session")
-def sources(tmp_path_factory) -> dict:
-    """All source fixtures, built once: {name: root path} plus expected values."""
-    base = tmp_path_factory.mktemp("sources")
-    p3d = base / "PASCAL3D+_release1.1"
-    masks = build_pascal3d(p3d)
-    build_objectnet3d(base / "ObjectNet3D")
-    ratios = build_occluded(base / "OccludedPASCAL3D", p3d, masks)
-    bop = build_bop(base / "bop")
-    return {
-        "pascal3d": p3d,
-        "objectnet3d": base / "ObjectNet3D",
-        "occluded": base / "OccludedPASCAL3D",
-        "bop": base / "bop",
-        "p3d_masks": masks,
-        "occluded_ratios": ratios,
-        "bop_expected": bop,
-    }
-
-
-@pytest.fixture(scope="session")
-def imported(sources, tmp_path_factory) -> dict:
-    """The fixtures imported once (read-only for the tests): {name: dataset root}."""
-    from synth.importers.bop import import_bop
-    from synth.importers.occluded_pascal3d import import_occluded_pascal3d
-    from synth.importers.pascal3d import import_pascal3d
-
-    base = tmp_path_factory.mktemp("imported")
-    out = {"pascal3d": base / "p3d"}
-    out["pascal3d_summary"] = import_pascal3d(sources["pascal3d"], out["pascal3d"], split="train")
-    out["occluded"] = base / "occ"
-    out["occluded_summary"] = import_occluded_pascal3d(
-        sources["occluded"], sources["pascal3d"], out["occluded"]
-    )
-    out["bop"] = base / "bop"
-    out["bop_summary"] = import_bop(
-        sources["bop"], out["bop"], split="test", category_map={1: "box"}, with_depth=True
-    )
-    return out

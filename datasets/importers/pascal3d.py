@@ -1,4 +1,4 @@
-"""`c2f import pascal3d` and `c2f import objectnet3d`: the two releases share one record format.
+"""`c2f import pascal3d`, and the record format ObjectNet3D shares (its importer: objectnet3d.py).
 
 Source layouts, read as released:
 
@@ -61,11 +61,7 @@ from typing import Any
 import numpy as np
 import scipy.io
 
-from posecore import records
-from posecore.cuboid import cuboid_bounds
-from posecore.pascal3d import PASCAL3D_VIEWPORT, Viewpoint, to_cam_from_obj
-from posecore.records import C2FInfo, CameraRecord, CategoryInfo, FrameRecord, ObjectRecord
-from synth.importers.common import (
+from datasets.importers.common import (
     DatasetImportError,
     ImportSummary,
     existing_scene,
@@ -78,10 +74,12 @@ from synth.importers.common import (
     remove_stale_scenes,
     rgb_ext,
 )
+from posecore import records
+from posecore.cuboid import cuboid_bounds
+from posecore.pascal3d import PASCAL3D_VIEWPORT, Viewpoint, to_cam_from_obj
+from posecore.records import C2FInfo, CameraRecord, CategoryInfo, FrameRecord, ObjectRecord
 
 PASCAL3D_SUBSETS = ("imagenet", "pascal")
-#: ObjectNet3D toolbox default viewport (its show_pose_annotations.m).
-OBJECTNET3D_VIEWPORT = 2000.0
 #: obj_id = OBJ_ID_STRIDE * (category rank) + cad_index.
 OBJ_ID_STRIDE = 1000
 
@@ -399,7 +397,7 @@ def write_models_and_info(
 
 
 @dataclass(frozen=True)
-class _Item:
+class Item:
     """One candidate image: its annotation files (each with the categories to take from it,
     None = every imported category) and the folders the image may be in."""
 
@@ -409,7 +407,7 @@ class _Item:
 
 
 @dataclass
-class _Converted:
+class Converted:
     """One converted image: its frame, the image bytes as in the source and where they are."""
 
     frame: FrameRecord
@@ -420,14 +418,14 @@ class _Converted:
     image_path: Path
 
 
-class _Skip(Exception):
+class Skip(Exception):
     def __init__(self, path: Path, reason: str, quiet: bool = False):
         super().__init__(reason)
         self.path, self.reason, self.quiet = path, reason, quiet
 
 
 @dataclass
-class _Context:
+class Context:
     root: Path
     dataset: str
     table: CadTable
@@ -437,27 +435,27 @@ class _Context:
     quiet_empty: bool  # ObjectNet3D: most images hold none of the chosen categories
 
 
-def _rel(path: Path, root: Path) -> str:
+def relative_name(path: Path, root: Path) -> str:
     try:
         return path.relative_to(root).as_posix()
     except ValueError:
         return str(path)
 
 
-def _unprefixed(exc: Exception, path: Path) -> str:
+def unprefixed(exc: Exception, path: Path) -> str:
     """An error message without its leading "path: " (the skip names the file already)."""
     msg = str(exc)
     return msg[len(f"{path}: ") :] if msg.startswith(f"{path}: ") else msg
 
 
-def _convert_item(item: _Item, ctx: _Context) -> _Converted:
-    """Convert one image and its annotations; raises _Skip for a bad item."""
+def convert_item(item: Item, ctx: Context) -> Converted:
+    """Convert one image and its annotations; raises Skip for a bad item."""
     recs = []
     for mat, take in item.sources:
         try:
             recs.append((load_record(mat), take))
         except AnnotationError as exc:
-            raise _Skip(mat, f"bad annotation: {_unprefixed(exc, mat)}") from None
+            raise Skip(mat, f"bad annotation: {unprefixed(exc, mat)}") from None
     first = recs[0][0]
     img_path = None
     for folder in item.image_dirs:
@@ -466,11 +464,11 @@ def _convert_item(item: _Item, ctx: _Context) -> _Converted:
         if img_path is not None:
             break
     if img_path is None:
-        raise _Skip(first.path, f"image not found: {item.image_dirs[0] / first.filename}")
+        raise Skip(first.path, f"image not found: {item.image_dirs[0] / first.filename}")
     try:
         data, width, height = read_image_file(img_path)
     except ValueError as exc:
-        raise _Skip(img_path, f"bad image: {exc}") from None
+        raise Skip(img_path, f"bad image: {exc}") from None
     if first.width and first.height and (first.width, first.height) != (width, height):
         ctx.summary.warn(
             first.path,
@@ -487,7 +485,7 @@ def _convert_item(item: _Item, ctx: _Context) -> _Converted:
                 # category's own annotation file: not dropped.)
                 ctx.summary.dropped_objects += 1
     if not chosen:
-        raise _Skip(first.path, "no objects of the imported categories", quiet=ctx.quiet_empty)
+        raise Skip(first.path, "no objects of the imported categories", quiet=ctx.quiet_empty)
     vps = []
     for rec, o in chosen:
         try:
@@ -497,7 +495,7 @@ def _convert_item(item: _Item, ctx: _Context) -> _Converted:
             vps.append((None, []))
     focals = sorted({vp.focal for vp, _ in vps if vp is not None})
     if focals and focals[-1] - focals[0] > 1e-9 * focals[-1]:
-        raise _Skip(first.path, f"bad annotation: objects disagree on focal * viewport {focals}")
+        raise Skip(first.path, f"bad annotation: objects disagree on focal * viewport {focals}")
     # An image with no labelled object still needs a K: the release's usual focal length.
     K = pascal3d_intrinsics(width, height, focals[0] if focals else ctx.default_viewport)
     objects = []
@@ -512,8 +510,8 @@ def _convert_item(item: _Item, ctx: _Context) -> _Converted:
         extra: dict[str, Any] = {
             "source": {
                 "dataset": ctx.dataset,
-                "annotation": _rel(rec.path, ctx.root),
-                "image": _rel(img_path, ctx.root),
+                "annotation": relative_name(rec.path, ctx.root),
+                "image": relative_name(img_path, ctx.root),
                 "object_index": o.index,
             },
             "pascal3d_raw": o.viewpoint,
@@ -542,10 +540,10 @@ def _convert_item(item: _Item, ctx: _Context) -> _Converted:
             )
         )
     frame = FrameRecord(0, CameraRecord(K), objects)
-    return _Converted(frame, data, rgb_ext(img_path), width, height, img_path)
+    return Converted(frame, data, rgb_ext(img_path), width, height, img_path)
 
 
-def _run(items: list[_Item], ctx: _Context, out: Path, split: str) -> None:
+def run_items(items: list[Item], ctx: Context, out: Path, split: str) -> None:
     """Write one scene per item (scene_id = index), resuming finished ones."""
     summary = ctx.summary
     keep = set()
@@ -555,8 +553,8 @@ def _run(items: list[_Item], ctx: _Context, out: Path, split: str) -> None:
             keep.add(scene_id)
             continue
         try:
-            conv = _convert_item(item, ctx)
-        except _Skip as s:
+            conv = convert_item(item, ctx)
+        except Skip as s:
             if s.quiet:
                 continue
             summary.skip(s.path, s.reason)
@@ -574,7 +572,7 @@ def _run(items: list[_Item], ctx: _Context, out: Path, split: str) -> None:
     summary.removed_stale = remove_stale_scenes(out, split, keep)
 
 
-def _read_list(path: Path) -> list[str]:
+def read_list(path: Path) -> list[str]:
     """Image names of a list file (first token of each non-empty line)."""
     try:
         lines = path.read_text(encoding="utf-8").splitlines()
@@ -583,12 +581,12 @@ def _read_list(path: Path) -> list[str]:
     return [ln.split()[0] for ln in lines if ln.strip()]
 
 
-def _check_split(split: str) -> None:
+def check_split(split: str) -> None:
     if not split or "/" in split or "\\" in split or split.startswith(".") or split == "models":
         raise DatasetImportError(f"--split: expected a plain folder name, got {split!r}")
 
 
-def _finish(
+def finish(
     out: Path,
     table: CadTable,
     name: str,
@@ -607,7 +605,7 @@ def _finish(
 # --------------------------------------------------------------------------- PASCAL3D+
 
 
-def _pascal3d_categories(root: Path, subset: str, categories: list[str] | None) -> list[str]:
+def pascal3d_categories(root: Path, subset: str, categories: list[str] | None) -> list[str]:
     """Validate the release root and the requested categories (default: all of the subset)."""
     missing = [d for d in ("Annotations", "Images", "CAD") if not (root / d).is_dir()]
     if missing:
@@ -673,8 +671,8 @@ def import_pascal3d(
             missing, or `out` holds something else.
     """
     root, out = Path(root), Path(out)
-    _check_split(split)
-    cats = _pascal3d_categories(root, subset, categories)
+    check_split(split)
+    cats = pascal3d_categories(root, subset, categories)
     all_cats = sorted(p.name for p in (root / "CAD").iterdir() if p.is_dir())
     by_name: dict[str, list[tuple[Path, str]]] = defaultdict(list)
     lists = []
@@ -689,8 +687,8 @@ def import_pascal3d(
                     f"{list_path}: image list of split {split!r} not found "
                     "(use --split all to import every annotation file)"
                 )
-            lists.append(_rel(list_path, root))
-            names = _read_list(list_path)
+            lists.append(relative_name(list_path, root))
+            names = read_list(list_path)
         for n in names:
             mat = ann_dir / f"{n}.mat"
             # VOC lists name every VOC image; only those showing the class have an annotation.
@@ -698,7 +696,7 @@ def import_pascal3d(
                 continue
             by_name[n].append((mat, cat))
     items = [
-        _Item(
+        Item(
             name=n,
             sources=tuple((m, frozenset({c})) for m, c in by_name[n]),
             image_dirs=tuple(root / "Images" / f"{c}_{subset}" for _, c in by_name[n]),
@@ -721,83 +719,7 @@ def import_pascal3d(
         "splits": splits,
     }
     write_models_and_info(out, table, name, unit, generator)
-    ctx = _Context(root, "pascal3d", table, frozenset(cats), PASCAL3D_VIEWPORT, summary, False)
-    _run(items, ctx, out, split)
-    _finish(out, table, name, unit, generator, splits, split, summary, ",".join(lists) or "all")
-    return summary
-
-
-# --------------------------------------------------------------------------- ObjectNet3D
-
-
-def import_objectnet3d(
-    root: str | os.PathLike,
-    out: str | os.PathLike,
-    *,
-    split: str = "train",
-    categories: list[str] | None = None,
-    overwrite: bool = False,
-) -> ImportSummary:
-    """Import ObjectNet3D (same record format as PASCAL3D+; see the module docstring).
-
-    Args:
-        root: the ObjectNet3D folder (Annotations/, Images/, CAD/off/, Image_sets/).
-        split: Image_sets/<split>.txt (train | val | test | ...) or "all".
-        categories: category names (default: all 100); objects of other categories are not
-            imported and images without any chosen object are passed over silently.
-
-    Raises:
-        DatasetImportError: as `import_pascal3d`.
-    """
-    root, out = Path(root), Path(out)
-    _check_split(split)
-    missing = [d for d in ("Annotations", "Images", "CAD/off") if not (root / d).is_dir()]
-    if missing:
-        raise DatasetImportError(
-            f"{root}: not an ObjectNet3D folder (missing {', '.join(m + '/' for m in missing)}; "
-            "expected Annotations/<name>.mat, Images/<name>.JPEG and CAD/off/<cls>/NN.off)"
-        )
-    all_cats = sorted(p.name for p in (root / "CAD" / "off").iterdir() if p.is_dir())
-    if categories is None:
-        cats = all_cats
-    else:
-        for c in categories:
-            if c not in all_cats:
-                raise DatasetImportError(
-                    f"{root / 'CAD' / 'off' / c}: category {c!r} is not in this release "
-                    f"(available: {all_cats[:20]}{' ...' if len(all_cats) > 20 else ''})"
-                )
-        cats = sorted(set(categories))
-    if not cats:
-        raise DatasetImportError(f"{root / 'CAD' / 'off'}: no category folders")
-    ann_dir = root / "Annotations"
-    if split == "all":
-        names = sorted(p.stem for p in ann_dir.glob("*.mat"))
-        source_list = "all"
-    else:
-        list_path = root / "Image_sets" / f"{split}.txt"
-        if not list_path.is_file():
-            raise DatasetImportError(
-                f"{list_path}: image list of split {split!r} not found "
-                "(use --split all to import every annotation file)"
-            )
-        names = sorted(set(_read_list(list_path)))
-        source_list = _rel(list_path, root)
-    items = [_Item(n, ((ann_dir / f"{n}.mat", None),), (root / "Images",)) for n in names]
-    config = {"importer": "objectnet3d", "root": str(root.resolve()), "categories": cats}
-    splits = prepare_output(out, config, overwrite)
-    summary = ImportSummary("objectnet3d", str(out), split)
-    table = load_cad_table(root / "CAD" / "off", all_cats, cats, summary)
-    name, unit = "objectnet3d", "objectnet3d_cad_unit"
-    generator = {
-        "name": "c2f import objectnet3d",
-        "config": config,
-        "seed": None,
-        "approximate_models": True,
-        "splits": splits,
-    }
-    write_models_and_info(out, table, name, unit, generator)
-    ctx = _Context(root, "objectnet3d", table, frozenset(cats), OBJECTNET3D_VIEWPORT, summary, True)
-    _run(items, ctx, out, split)
-    _finish(out, table, name, unit, generator, splits, split, summary, source_list)
+    ctx = Context(root, "pascal3d", table, frozenset(cats), PASCAL3D_VIEWPORT, summary, False)
+    run_items(items, ctx, out, split)
+    finish(out, table, name, unit, generator, splits, split, summary, ",".join(lists) or "all")
     return summary

@@ -11,8 +11,8 @@ import cv2
 import numpy as np
 import pytest
 
+from datasets.check import Defect, check_dataset, main, run_check
 from posecore import records
-from synth.check import Defect, check_dataset, main, run_check
 
 
 def _copy(src: Path, tmp_path: Path) -> Path:

@@ -1,23 +1,16 @@
-import importlib.util
 import json
 import math
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
+from datasets import augment
+from datasets.derive import read_image
 from posecore import records
 from posecore.imageops import scale_augment
 from posecore.textures import TextureSource
-from synth import augment
-from synth.derive import read_image
-
-_spec = importlib.util.spec_from_file_location(
-    "_aug_fixtures", Path(__file__).with_name("_aug_fixtures.py")
-)
-fx = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(fx)
+from testing import box_dataset as fx
 
 SCALES = 3
 # Source objects sit at 40 m under f = 4800 px: 25 m at the reference focal 3000 px. This range

@@ -69,7 +69,7 @@ def write_toy_dataset(
             length_unit="m",
             categories={"car": records.CategoryInfo(lower.tolist(), upper.tolist())},
             models={1: records.ModelInfo("car", "toy-cuboid")},
-            generator={"name": "train.toydata", "seed": int(seed)},
+            generator={"name": "testing.toydata", "seed": int(seed)},
         ),
     )
     render_mesh = make_cuboid(lower, upper, 2400)

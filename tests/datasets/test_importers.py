@@ -3,7 +3,6 @@ their own layouts (tests/synth/conftest.py) imported into our format and read ba
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import shutil
@@ -16,37 +15,24 @@ import numpy as np
 import pytest
 import trimesh
 
-from posecore import camera, records, se3
-from posecore.cuboid import cuboid_bounds
-from posecore.pascal3d import project_pascal3d, to_cam_from_obj
-from synth.importers import cli
-from synth.importers.bop import OTHER_CATEGORY, import_bop, parse_category_map
-from synth.importers.common import DatasetImportError, read_off
-from synth.importers.occluded_pascal3d import import_occluded_pascal3d, load_occlusion_annotation
-from synth.importers.pascal3d import (
+from datasets.importers import cli
+from datasets.importers.bop import OTHER_CATEGORY, import_bop, parse_category_map
+from datasets.importers.common import DatasetImportError, read_off
+from datasets.importers.objectnet3d import import_objectnet3d
+from datasets.importers.occluded_pascal3d import import_occluded_pascal3d, load_occlusion_annotation
+from datasets.importers.pascal3d import (
     AnnotationError,
-    import_objectnet3d,
     import_pascal3d,
     load_record,
     pascal3d_intrinsics,
     viewpoint_from_annotation,
 )
+from posecore import camera, records, se3
+from posecore.cuboid import cuboid_bounds
+from posecore.pascal3d import project_pascal3d, to_cam_from_obj
+from testing import source_datasets as F
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _fixtures():
-    """The fixture builders' constants (conftest.py loaded by path: test folders are not
-    packages under --import-mode=importlib)."""
-    spec = importlib.util.spec_from_file_location(
-        "synth_import_fixtures", Path(__file__).with_name("conftest.py")
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-F = _fixtures()
 
 
 def _objects(root: Path, split: str):
@@ -444,8 +430,8 @@ def test_cli_help(capsys):
 def test_import_and_check_load_no_torch():
     code = (
         "import sys\n"
-        "import synth.importers.cli, synth.importers.pascal3d, synth.importers.bop\n"
-        "import synth.importers.occluded_pascal3d, synth.check\n"
+        "import datasets.importers.cli, datasets.importers.pascal3d, datasets.importers.bop\n"
+        "import datasets.importers.occluded_pascal3d, datasets.check\n"
         "print('torch' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)

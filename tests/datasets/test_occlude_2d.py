@@ -1,20 +1,13 @@
-import importlib.util
 import shutil
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
+from datasets import occlude_2d as occlude
+from datasets.occlude_2d import BACKGROUND_BINS, OBJECT_BINS, OccludeConfig, occluder_mask_path
 from posecore import records
-from synth import occlude
-from synth.occlude import BACKGROUND_BINS, OBJECT_BINS, OccludeConfig, occluder_mask_path
-
-_spec = importlib.util.spec_from_file_location(
-    "_aug_fixtures", Path(__file__).with_name("_aug_fixtures.py")
-)
-fx = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(fx)
+from testing import box_dataset as fx
 
 
 @pytest.fixture(scope="module")
