@@ -17,6 +17,7 @@ scalar field. Nothing here knows any particular config.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import types
 import typing
@@ -46,14 +47,12 @@ class ConfigError(ValueError):
 def option(default: Any, help: str, **kw: Any) -> Any:
     """A dataclass field with its documentation (shown by `--help` and in docs).
 
-    Mutable defaults (list, dict, set) are copied per instance; a dataclass default is built
-    by its own default factory."""
+    Mutable defaults (list, dict, set, a dataclass instance) are deep-copied per instance."""
     meta = {"help": help}
-    if isinstance(default, list | dict | set):
-        copy = partial(type(default), default)
-        return dataclasses.field(default_factory=copy, metadata=meta, **kw)
-    if dataclasses.is_dataclass(default) and not isinstance(default, type):
-        fresh = partial(dataclasses.replace, default)
+    if isinstance(default, list | dict | set) or (
+        dataclasses.is_dataclass(default) and not isinstance(default, type)
+    ):
+        fresh = partial(copy.deepcopy, default)  # nested lists / dicts too, never shared
         return dataclasses.field(default_factory=fresh, metadata=meta, **kw)
     return dataclasses.field(default=default, metadata=meta, **kw)
 

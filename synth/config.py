@@ -1,139 +1,105 @@
 """Typed configuration of `c2f synth`: dataclasses with documented fields, YAML presets in
 configs/synth/, command-line overrides, validation before any rendering.
 
-Presets load into `SynthConfig` (unknown keys are errors); the resolved config is saved as plain
-data in dataset.json beside the output.
+Presets load into `SynthConfig` through the strict loader of posecore.config (unknown keys and
+wrong types are errors naming the key); the resolved config is saved as plain data in
+dataset.json beside the output.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
-import yaml
-
+from posecore.config import ConfigError, from_plain, option, read_yaml
+from posecore.config import to_plain as _to_plain
 from posecore.levels import DEFAULT_LEVEL_BINS
 from posecore.pascal3d import PASCAL3D_CATEGORIES
 
 # The 12 categories the built-in shape generators provide: posecore.pascal3d.PASCAL3D_CATEGORIES.
 
 
-class ConfigError(ValueError):
-    """A configuration value is invalid; the message names the field, expected and actual."""
-
-
 @dataclass
 class OcclusionConfig:
     """Occlusion control of target objects."""
 
-    #: requested level: "0", "1", "2", "3", "mixed" (quotas below) or "none" (uncontrolled:
-    #: occluders are placed at random and occlusion is only measured).
-    level: str = "mixed"
-    #: level -> [lo, hi) occlusion-ratio bin.
-    bins: dict[int, tuple[float, float]] = field(default_factory=lambda: dict(DEFAULT_LEVEL_BINS))
-    #: level -> share of targets, for level "mixed".
-    quotas: dict[int, float] = field(default_factory=lambda: {0: 0.25, 1: 0.25, 2: 0.25, 3: 0.25})
-    #: exact label passes allowed per scene before it is dropped (and counted).
-    max_tries: int = 8
-    #: occluding objects added per occluded target: [min, max].
-    occluders_per_target: tuple[int, int] = (1, 2)
-    #: share of occluders that are procedural category shapes (the rest generic textured shapes).
-    category_occluder_share: float = 0.5
+    level: Literal["0", "1", "2", "3", "mixed", "none"] = option(
+        "mixed",
+        "requested level: 0-3, mixed (the quotas below) or none (uncontrolled: occluders at "
+        "random, occlusion only measured)",
+    )
+    bins: dict[int, tuple[float, float]] = option(
+        dict(DEFAULT_LEVEL_BINS), "level -> [lo, hi) occlusion-ratio bin (posecore.levels)"
+    )
+    quotas: dict[int, float] = option(
+        {0: 0.25, 1: 0.25, 2: 0.25, 3: 0.25}, "level -> share of targets, for level mixed"
+    )
+    max_tries: int = option(8, "exact label passes allowed per scene before it is dropped")
+    occluders_per_target: tuple[int, int] = option(
+        (1, 2), "occluding objects added per occluded target: [min, max]"
+    )
+    category_occluder_share: float = option(
+        0.5, "share of occluders that are procedural category shapes (rest: generic shapes)"
+    )
 
 
 @dataclass
 class SynthConfig:
     """Everything that determines a synthetic dataset (with the seed and the scene index)."""
 
-    #: dataset name written to dataset.json.
-    name: str = "c2f-synth"
-    #: image width and height in pixels.
-    resolution: tuple[int, int] = (640, 480)
-    #: Cycles samples per pixel of the RGB pass.
-    samples: int = 16
-    #: OIDN denoising of the RGB pass (about +2.3 s at 16 spp, 640 x 480).
-    denoise: bool = False
-    #: categories of target objects.
-    categories: list[str] = field(default_factory=lambda: ["car"])
-    #: folder of user meshes (<root>/<category>/*.obj|ply|glb|off); None = built-in shapes.
-    meshes: str | None = None
-    #: per-category axes and scale of user meshes: {category: {up_axis: "+y", front_axis:
-    #: "+z", scale: 1.0, target_size: 4.5}} (synth.objects.MeshSettings fields).
-    mesh_settings: dict[str, dict[str, Any]] = field(default_factory=dict)
-    #: instances per category in the dataset's model pool (built-in shapes only).
-    instances_per_category: int = 8
-    #: built-in categories used only as occluders (2 instances each in the pool).
-    occluder_categories: list[str] = field(
-        default_factory=lambda: ["bicycle", "bottle", "chair", "sofa", "tvmonitor"]
+    name: str = option("c2f-synth", "dataset name written to dataset.json")
+    resolution: tuple[int, int] = option((640, 480), "image width and height in pixels")
+    samples: int = option(16, "Cycles samples per pixel of the RGB pass")
+    denoise: bool = option(False, "OIDN denoising of the RGB pass (about +2.3 s at 16 spp, VGA)")
+    categories: list[str] = option(["car"], "categories of target objects")
+    meshes: str | None = option(
+        None, "folder of user meshes (<root>/<category>/*.obj|ply|glb|off); null: built-in shapes"
     )
-    #: target objects per scene: [min, max].
-    targets_per_scene: tuple[int, int] = (1, 3)
-    #: horizontal field of view range in degrees (focal follows: fx = W / 2 / tan(fov / 2)).
-    fov_deg: tuple[float, float] = (40.0, 60.0)
-    #: camera elevation above the ground plane, degrees.
-    elevation_deg: tuple[float, float] = (5.0, 45.0)
-    #: apparent size of each target: its bounding-sphere diameter over the image width.
-    apparent_size: tuple[float, float] = (0.25, 0.5)
-    #: scene template: "studio", "room" or a path to a .blend following blender_scenes/README.md.
-    template: str = "studio"
-    #: texture folder (DTD layout images/<class>/*.jpg, or any folder); None = built-in set.
-    textures: str | None = None
-    #: random point/area lights added to the world light: [min, max].
-    lights: tuple[int, int] = (1, 3)
-    #: world (HDRI) strength range.
-    world_strength: tuple[float, float] = (0.4, 1.5)
-    occlusion: OcclusionConfig = field(default_factory=OcclusionConfig)
-    #: scenes rendered by one worker process before it is replaced (flat memory).
-    restart_every: int = 20
-    #: margin of the expanded canvas used to measure truncation, as a share of each side.
-    truncation_margin: float = 0.5
-    #: image format of the RGB files: "png" or "jpg".
-    image_format: str = "png"
-
-
-_TUPLE_FIELDS_INT = {"resolution", "targets_per_scene", "lights"}
-
-
-def _coerce(cls, data: dict[str, Any], where: str):
-    """Build dataclass `cls` from a plain dict, checking keys and coercing tuples."""
-    if not isinstance(data, dict):
-        raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
-    names = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - set(names))
-    if unknown:
-        raise ConfigError(f"{where}: unknown field(s) {unknown}; known: {sorted(names)}")
-    kwargs = {}
-    for key, value in data.items():
-        if key == "occlusion":
-            value = _coerce(OcclusionConfig, value, f"{where}.occlusion")
-        elif key == "mesh_settings":
-            if not isinstance(value, dict) or not all(isinstance(v, dict) for v in value.values()):
-                raise ConfigError(f"{where}.mesh_settings: expected {{category: {{field: value}}}}")
-        elif key in ("bins", "quotas"):
-            if not isinstance(value, dict):
-                raise ConfigError(f"{where}.{key}: expected a mapping level -> value")
-            value = {int(k): (tuple(float(x) for x in v) if key == "bins" else float(v))
-                     for k, v in value.items()}  # fmt: skip
-        elif isinstance(value, list) and key not in ("categories", "occluder_categories"):
-            value = tuple(value)
-        kwargs[key] = value
-    return cls(**kwargs)
+    mesh_settings: dict[str, dict[str, Any]] = option(
+        {},
+        "per-category axes and scale of user meshes: {category: {up_axis: +y, front_axis: +z, "
+        "scale: 1.0, target_size: 4.5}} (synth.objects.MeshSettings fields)",
+    )
+    instances_per_category: int = option(
+        8, "instances per category in the dataset's model pool (built-in shapes only)"
+    )
+    occluder_categories: list[str] = option(
+        ["bicycle", "bottle", "chair", "sofa", "tvmonitor"],
+        "built-in categories used only as occluders (2 instances each in the pool)",
+    )
+    targets_per_scene: tuple[int, int] = option((1, 3), "target objects per scene: [min, max]")
+    fov_deg: tuple[float, float] = option(
+        (40.0, 60.0), "horizontal field of view range, degrees (fx = W / 2 / tan(fov / 2))"
+    )
+    elevation_deg: tuple[float, float] = option(
+        (5.0, 45.0), "camera elevation above the ground plane, degrees"
+    )
+    apparent_size: tuple[float, float] = option(
+        (0.25, 0.5), "apparent size of each target: bounding-sphere diameter / image width"
+    )
+    template: str = option(
+        "studio", "scene template: studio, room or a .blend following blender_scenes/README.md"
+    )
+    textures: str | None = option(
+        None, "texture folder (DTD layout images/<class>/*.jpg, or any folder); null: built-in"
+    )
+    lights: tuple[int, int] = option((1, 3), "random point/area lights added: [min, max]")
+    world_strength: tuple[float, float] = option((0.4, 1.5), "world (HDRI) strength range")
+    occlusion: OcclusionConfig = option(OcclusionConfig(), "occlusion control of targets")
+    restart_every: int = option(
+        20, "scenes rendered by one worker process before it is replaced (flat memory)"
+    )
+    truncation_margin: float = option(
+        0.5, "margin of the expanded canvas that measures truncation, as a share of each side"
+    )
+    image_format: Literal["png", "jpg"] = option("png", "image format of the RGB files")
 
 
 def load_config(path: str | Path | None, overrides: dict[str, Any] | None = None) -> SynthConfig:
     """Load a YAML preset (or the defaults when path is None), apply overrides, validate."""
-    data: dict[str, Any] = {}
-    if path is not None:
-        path = Path(path)
-        if not path.is_file():
-            raise ConfigError(f"--config: file not found: {path}")
-        try:
-            data = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"{path}: invalid YAML ({exc})") from None
+    data: dict[str, Any] = {} if path is None else read_yaml(path)
     for key, value in (overrides or {}).items():
         if value is None:
             continue
@@ -141,7 +107,10 @@ def load_config(path: str | Path | None, overrides: dict[str, Any] | None = None
             data.setdefault("occlusion", {})[key.split(".", 1)[1]] = value
         else:
             data[key] = value
-    cfg = _coerce(SynthConfig, data, str(path) if path else "config")
+    occlusion = data.get("occlusion")
+    if isinstance(occlusion, dict) and isinstance(occlusion.get("level"), int):
+        occlusion["level"] = str(occlusion["level"])  # `level: 0` in YAML means "0"
+    cfg = from_plain(SynthConfig, data, str(path) if path else "config")
     validate(cfg)
     return cfg
 
@@ -195,13 +164,9 @@ def validate(cfg: SynthConfig) -> None:
     pair("world_strength", cfg.world_strength, lo=0.0)
     if cfg.restart_every < 1:
         raise ConfigError(f"restart_every: expected >= 1, got {cfg.restart_every}")
-    if cfg.image_format not in ("png", "jpg"):
-        raise ConfigError(f"image_format: expected 'png' or 'jpg', got {cfg.image_format!r}")
     if not 0 <= cfg.truncation_margin <= 2:
         raise ConfigError(f"truncation_margin: expected [0, 2], got {cfg.truncation_margin}")
     occ = cfg.occlusion
-    if occ.level not in ("0", "1", "2", "3", "mixed", "none"):
-        raise ConfigError(f"occlusion.level: expected 0, 1, 2, 3, mixed or none, got {occ.level!r}")
     for lvl, b in occ.bins.items():
         if lvl not in (0, 1, 2, 3) or len(b) != 2 or not (0.0 <= b[0] < b[1] <= 1.0):
             raise ConfigError(
@@ -228,12 +193,4 @@ def validate(cfg: SynthConfig) -> None:
 
 def to_plain(cfg: SynthConfig) -> dict[str, Any]:
     """The config as plain JSON/YAML data (tuples -> lists, int keys -> str)."""
-
-    def conv(v):
-        if isinstance(v, dict):
-            return {str(k): conv(x) for k, x in v.items()}
-        if isinstance(v, tuple | list):
-            return [conv(x) for x in v]
-        return v
-
-    return conv(dataclasses.asdict(cfg))
+    return _to_plain(cfg)

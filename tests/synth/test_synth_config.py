@@ -30,7 +30,7 @@ def test_impossible_config_rejected(overrides, match):
 def test_unknown_yaml_key_rejected(tmp_path):
     p = tmp_path / "x.yaml"
     p.write_text("sampels: 4\n")
-    with pytest.raises(ConfigError, match="unknown field"):
+    with pytest.raises(ConfigError, match=r"unknown key.*sampels"):
         load_config(p)
 
 
