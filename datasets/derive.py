@@ -2,7 +2,7 @@
 `c2f occlude`): input checks, reading an image with its masks, per-object figures recomputed
 from masks, seeds, the output header (dataset.json, models/).
 
-A derived dataset is written in the format of shared/design/ARCHITECTURE.md through
+A derived dataset is written in the format of docs/design.md through
 `posecore.records`: each scene folder in one `scene_transaction`, models/ first and
 dataset.json last, so a folder without dataset.json is an unfinished run.
 """
@@ -158,7 +158,7 @@ gt_info_from_masks = records.gt_info_from_masks
 
 
 def occ_ratio_of(full: np.ndarray, visib: np.ndarray) -> float | None:
-    """(full silhouette inside the image - visible) / full inside the image (ARCHITECTURE.md);
+    """(full silhouette inside the image - visible) / full inside the image (docs/design.md);
     None when the full silhouette has no pixel in the image."""
     n_all = int(full.sum())
     if n_all == 0:

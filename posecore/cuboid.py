@@ -1,4 +1,4 @@
-"""The category cuboid: the neural mesh's geometry (shared/design/METHOD.md section 2).
+"""The category cuboid: the neural mesh's geometry (docs/method.md section 2).
 
 A category is one axis-aligned cuboid in the object frame whose bounds per axis are the shortest
 interval holding 99% of all vertices of the category's models. Its surface is sampled as six

@@ -13,7 +13,7 @@ Two kinds of transform:
 * Scene-changing (`scale_translate`, `scale_about`, `scale_augment`, `random_translate`): K and
   the canvas stay; the image content is scaled by 1/s and shifted, uncovered pixels are filled
   from a texture, and each object is moved so that it looks the same relative to its own
-  viewing ray: through the PASCAL3D+ viewpoint under the real K (posecore.pascal3d, METHOD.md
+  viewing ray: through the PASCAL3D+ viewpoint under the real K (posecore.pascal3d, docs/method.md
   sections 3 and 7) the origin pixel (px, py) moves with the content, the distance becomes
   d' = d * s exactly and the angles (azimuth, elevation, theta) are kept. The labels then
   project onto the transformed object up to perspective effects (the object's depth extent
@@ -405,7 +405,7 @@ def scale_translate(img: LabelledImage, s: float, src_uv, dst_uv, texture) -> La
 
 
 def scale_about(img: LabelledImage, s: float, center_uv, texture) -> LabelledImage:
-    """The paper's scale augmentation (METHOD.md section 3): shrink (s > 1) or enlarge (s < 1)
+    """The paper's scale augmentation (docs/method.md section 3): shrink (s > 1) or enlarge (s < 1)
     the content by 1/s about pixel `center_uv`, keep the canvas, fill uncovered pixels from
     `texture` (H, W, 3) uint8; every object's distance becomes d * s (see `scale_translate`).
     """
@@ -450,7 +450,7 @@ def random_translate(
     img: LabelledImage, rng: np.random.Generator, texture, max_shift: float = 0.5
 ) -> LabelledImage:
     """Shift the content by a random whole-pixel offset of up to +-max_shift of the image size
-    per axis (METHOD.md section 3: +-50%), filling from `texture` (H, W, 3) uint8.
+    per axis (docs/method.md section 3: +-50%), filling from `texture` (H, W, 3) uint8.
 
     Labels move through the viewpoint (s = 1): (px, py) shifts, distance and angles kept.
     """
@@ -464,7 +464,7 @@ def random_translate(
 def stratified_uniform(rng: np.random.Generator, lo: float, hi: float, n: int) -> np.ndarray:
     """(n,) one uniform draw in each of n equal bins of [lo, hi], in bin order.
 
-    The reference's distance sampling for scale augmentation (METHOD.md section 3).
+    The reference's distance sampling for scale augmentation (docs/method.md section 3).
     """
     n = _check_int(n, "n", positive=True)
     if not (math.isfinite(lo) and math.isfinite(hi)) or not lo < hi:

@@ -1,4 +1,4 @@
-"""Pose metrics (shared/design/METHOD.md section 4).
+"""Pose metrics (docs/method.md section 4).
 
 Rotation error: geodesic angle ||logm(R1^T R2)||_F / sqrt(2) in radians, computed through the
 rotation vector of R1^T R2 (identical value, and robust near pi where logm is ill-conditioned).

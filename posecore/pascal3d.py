@@ -2,7 +2,7 @@
 
 PASCAL3D+ annotates an object with azimuth a, elevation e, in-plane rotation theta, distance
 d, (px, py) = the image of the object origin, and focal * viewport = f (1 * 3000 px). Its
-projection (shared/design/METHOD.md section 4):
+projection (docs/method.md section 4):
 
     C = d (cos e sin a, -cos e cos a, sin e)      camera centre, CAD frame (z up)
     R = Rx(-(pi/2 - e)) Rz(-a);  x = R (X - C)    camera looks along -z, y up
@@ -130,7 +130,7 @@ def _angles_vp(vp: Viewpoint) -> np.ndarray:
 
 
 def project_pascal3d(points_obj, vp: Viewpoint) -> np.ndarray:
-    """The PASCAL3D+ projection formula as published (METHOD.md section 4): (N, 3) -> (N, 2).
+    """The PASCAL3D+ projection formula as published (docs/method.md section 4): (N, 3) -> (N, 2).
 
     Kept literally (camera centre, -z viewing axis, in-plane rotation, v flip) as the
     independent reference that the conversions are tested against.

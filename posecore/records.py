@@ -1,4 +1,4 @@
-"""Read and write the dataset format (shared/design/ARCHITECTURE.md, "The dataset format").
+"""Read and write the dataset format (docs/design.md, "Dataset format").
 
     DATASET/dataset.json                         DatasetInfo
     DATASET/models/obj_XXXXXX.ply, models_info.json   (BOP, millimetres)

@@ -1,6 +1,6 @@
 """Texture sources: random image patches that fill the canvas around augmented images.
 
-The paper's scale augmentation (shared/design/METHOD.md section 3) pads resized images with
+The paper's scale augmentation (docs/method.md section 3) pads resized images with
 textures from the Describable Textures Dataset (DTD). A `TextureSource` is a list of lazily
 loaded RGB images with a small cache; `sample(rng, height, width)` returns a random crop of a
 random one at a random scale, flipped and turned by a random multiple of 90 degrees.

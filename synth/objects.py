@@ -1,7 +1,7 @@
 """Object instances for scenes: the `Instance` record, user meshes from disk, and the vertex
-helpers that give a category's cuboid (shared/design/METHOD.md section 2).
+helpers that give a category's cuboid (docs/method.md section 2).
 
-Every instance lives in the canonical object frame of its category (ARCHITECTURE.md,
+Every instance lives in the canonical object frame of its category (docs/design.md,
 "Conventions"): origin at the bounding-box centre, z up, the object's front toward -y (a camera
 on the -y axis looking toward +y sees the front), x completing a right-handed frame. Lengths are
 metres. The procedural instances come from `synth.shapes.make_instance`; this module reads the
@@ -158,7 +158,7 @@ class MeshSettings:
 
     The default is the identity mapping. That fits PASCAL3D+'s CAD folder (`CAD/<category>/
     NN.off`): its models are z up, and the PASCAL3D+ camera at azimuth 0 sits on the -y axis
-    and sees the front, so their front is -y already (METHOD.md section 4). Their units are
+    and sees the front, so their front is -y already (docs/method.md section 4). Their units are
     normalised (a car is about 0.9 units long), not metres: pass e.g. `target_size=4.5` for
     cars, or the metres-per-unit `scale` you want. glTF files (.glb) are usually y up with
     the front toward +z: `MeshSettings(up_axis="+y", front_axis="+z")`.

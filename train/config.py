@@ -75,7 +75,7 @@ class DataConfig:
 
 @dataclass
 class AugmentConfig:
-    """On-the-fly augmentation (METHOD.md section 3), all drawn from each sample's own seed."""
+    """On-the-fly augmentation (docs/method.md section 3), all drawn from each sample's own seed."""
 
     scale_range: list[float] = _f(
         [1.0, 1.0],
@@ -118,7 +118,7 @@ class ModelConfig:
 
 @dataclass
 class MemoryConfig:
-    """The neural mesh memory (METHOD.md section 2-3)."""
+    """The neural mesh memory (docs/method.md section 2-3)."""
 
     n_vertices: int = _f(1100, "cuboid vertices per category (about; posecore.cuboid)")
     momentum: float = _f(0.96, "vertex feature EMA momentum m: C <- norm(m C + (1 - m) f)")
@@ -127,7 +127,7 @@ class MemoryConfig:
 
 @dataclass
 class LossConfig:
-    """The contrastive loss (METHOD.md section 3, train.loss)."""
+    """The contrastive loss (docs/method.md section 3, train.loss)."""
 
     temperature: float = _f(0.07, "softmax temperature T")
     clutter_weight: float = _f(0.005, "weight of each clutter term: its logit gets + log(w)")

@@ -3,7 +3,7 @@
 A sample is one labelled object of one image. Per sample, all in the training canvas (H, W):
 
 * image: the RGB image fitted into the canvas (resized to fit, the rest padded), then
-  augmented: scale augmentation with texture padding (METHOD.md section 3: content scaled by
+  augmented: scale augmentation with texture padding (docs/method.md section 3: content scaled by
   1 / s about the object, distance d' = d s), random 2D translation, horizontal flip (the
   mirrored pose of posecore.imageops.hflip: projecting the cuboid with it is the vertex
   re-indexing by the mirror map), colour jitter. All through posecore.imageops, which keeps K

@@ -1,4 +1,4 @@
-"""The contrastive loss of shared/design/METHOD.md section 3, as pure functions.
+"""The contrastive loss of docs/method.md section 3, as pure functions.
 
 For a feature f (C,) sampled at the pixel of visible vertex r of a category with vertex memory
 C (V, C) and clutter queue Q (K, C), all unit vectors:

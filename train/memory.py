@@ -1,4 +1,4 @@
-"""The neural mesh memory (shared/design/METHOD.md sections 2-3).
+"""The neural mesh memory (docs/method.md sections 2-3).
 
 One `NeuralMesh` per category: the cuboid's geometry (posecore.cuboid), one unit feature per
 vertex, and a FIFO queue of background ("clutter") features. Vertex features are not trained
@@ -40,7 +40,7 @@ def neighbour_mask(vertices: torch.Tensor, radius: float) -> torch.Tensor:
     """(V, V) bool: pairs of distinct vertices closer than `radius` (length units).
 
     These are not used as negatives of each other in the contrastive loss: features of
-    adjacent surface points are alike and should be (METHOD.md section 3). vertices (V, 3).
+    adjacent surface points are alike and should be (docs/method.md section 3). vertices (V, 3).
     """
     if vertices.ndim != 2 or vertices.shape[1] != 3:
         raise ValueError(f"vertices: expected shape (V, 3), got {tuple(vertices.shape)}")

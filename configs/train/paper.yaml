@@ -1,4 +1,4 @@
-# The paper's setting (shared/design/METHOD.md sections 1-3): ImageNet ResNet-50 with the
+# The paper's setting (docs/method.md sections 1-3): ImageNet ResNet-50 with the
 # stride-8 U-Net decoder, 320 x 448 inputs, Adam lr 1e-4 / weight decay 1e-4, gradient
 # accumulation 10, vertex memory momentum 0.96, clutter queue 2560, T = 0.07.
 # For a GPU. ResNet-50 ImageNet weights: --pretrained PATH (a torchvision state dict) offline,

@@ -1,6 +1,6 @@
 """Parts shared by the importers: errors, the run summary, OFF models, the output folder.
 
-Every importer writes the dataset format of shared/design/ARCHITECTURE.md through
+Every importer writes the dataset format of docs/design.md through
 `posecore.records` (atomic files, one atomic transaction per scene folder), and follows one
 policy for an existing output folder:
 

@@ -27,7 +27,7 @@ Conventions decided here (each written once):
 * Camera: one K per image, f = focal * viewport (3000 px for PASCAL3D+), principal point at
   the image centre ((W - 1) / 2, (H - 1) / 2): the annotation knows no real principal point.
   The pose is `posecore.pascal3d.to_cam_from_obj(viewpoint, K)`, the exact ray-corrected view
-  (METHOD.md section 7), so the object origin projects exactly to (px0, py0).
+  (docs/method.md section 7), so the object origin projects exactly to (px0, py0).
 * Object frame: the CAD frame unchanged (z up, front toward -y, origin where the annotators
   put it; not re-centred, since every annotation refers to that origin).
 * Units: one CAD unit is one code unit ("metre"), so 1000 in BOP files; dataset.json says
@@ -365,7 +365,7 @@ def write_models_and_info(
 ) -> None:
     """models/obj_*.ply (BOP mm: one CAD unit = 1000), models_info.json and dataset.json with
     each category's cuboid (the shortest per-axis interval holding 99% of the vertices of all
-    its CAD models, METHOD.md section 2). `with_models=False` rewrites dataset.json only."""
+    its CAD models, docs/method.md section 2). `with_models=False` rewrites dataset.json only."""
     infos = {}
     cats = {}
     mdl = {}

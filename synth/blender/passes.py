@@ -1,6 +1,6 @@
 """Render passes: the exact label pass (object index + planar depth) and the RGB pass.
 
-Label pass (shared/design/BLENDER5.md "Exact labels"): 1 sample per pixel, pixel filter 0.01 px,
+Label pass (docs/blender.md "Exact labels"): 1 sample per pixel, pixel filter 0.01 px,
 an emission material override and no bounces, passes Z and Object Index, written to a
 multi-layer EXR and read back with OpenEXR. Bit-exact against pixel-centre ray casting.
 """

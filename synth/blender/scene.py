@@ -30,7 +30,7 @@ def purge_orphans() -> None:
 
 def set_camera(K: np.ndarray, width: int, height: int, world_from_cam: np.ndarray):
     """Create (or update) the scene camera so that it renders exactly the OpenCV camera K
-    (pixel-centre convention; shared/design/BLENDER5.md) at world_from_cam (OpenCV axes)."""
+    (pixel-centre convention; docs/blender.md) at world_from_cam (OpenCV axes)."""
     scene = bpy.context.scene
     cam = scene.camera
     if cam is None:

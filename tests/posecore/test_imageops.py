@@ -22,7 +22,7 @@ from posecore.imageops import (
 )
 
 # A box seen from far away with a long focal, so that perspective differences between the
-# scaled image and the moved object stay small (METHOD.md section 3: d' = d * s).
+# scaled image and the moved object stay small (docs/method.md section 3: d' = d * s).
 H, W = 144, 192
 F = 4800.0
 MESH = cuboid.make_cuboid([-0.5, -0.3, -0.25], [0.5, 0.3, 0.25], n_vertices=60)

@@ -8,7 +8,7 @@ from posecore.pascal3d import Viewpoint
 
 
 def independent_pascal3d_projection(X, a, e, theta, d, px, py, f):
-    """METHOD.md section 4 written out a second time, as a 3x4 matrix like the MATLAB code."""
+    """docs/method.md section 4 written out a second time, as a 3x4 matrix like the MATLAB code."""
     C = np.array([d * np.cos(e) * np.sin(a), -d * np.cos(e) * np.cos(a), d * np.sin(e)])
     a2, e2 = -a, -(np.pi / 2 - e)
     Rz = np.array([[np.cos(a2), -np.sin(a2), 0], [np.sin(a2), np.cos(a2), 0], [0, 0, 1]])

@@ -1,5 +1,5 @@
 """Feature extractors: an ImageNet encoder, a U-Net decoder back to stride 8, and a 1x1
-projection to unit-norm D-dimensional features (shared/design/METHOD.md section 1).
+projection to unit-norm D-dimensional features (docs/method.md section 1).
 
 `FeatureNet` is the one network used in training and at test time: the projection's bias is
 part of the single forward path (the reference code drops it at test time; we do not).
