@@ -22,9 +22,10 @@ import time
 import numpy as np
 import torch
 
-from infer.coarse import propose
-from infer.grid import GridConfig, build_cache
-from infer.refine import ImageScores, RefineConfig, refine
+from infer.coarse import GridScorer, propose
+from infer.config import CoarseConfig, GridConfig, RefineConfig
+from infer.grid import build_cache
+from infer.refine import ImageScores, refine
 from posecore import pascal3d
 from posecore.cuboid import make_cuboid
 from posecore.pascal3d import Viewpoint
@@ -61,13 +62,11 @@ def main() -> None:
     K = np.array([[375.0, 0, (W - 1) / 2], [0, 375.0, (H - 1) / 2], [0, 0, 1]])
     mesh = make_cuboid([-1.0, -0.45, -0.35], [1.0, 0.45, 0.35], 1100)
     vf = smooth_vertex_features(mesh.vertices, 128, 0)
-    grid = GridConfig()
+    grid, coarse = GridConfig(), CoarseConfig()
     with tempfile.TemporaryDirectory() as cache_dir:
         t0 = time.perf_counter()
         cache = build_cache(mesh, grid, K, W, cache_dir)
         out["coarse_cache_build_s"] = time.perf_counter() - t0
-        from infer.coarse import GridScorer
-
         scorer = GridScorer(cache, (H, W), grid.location_pixels(H, W))
         rng = np.random.default_rng(0)
         vps = [Viewpoint(0.5 + 2.0 * k, 0.3, 0.0, 22.0 + 4 * k, 14.0 + 13 * k, 20.0, 375.0)
@@ -75,7 +74,7 @@ def main() -> None:
         poses = [pascal3d.to_cam_from_obj(vp, K) for vp in vps]
         fmap, clutter, _, _ = synthetic_feature_map(mesh, vf, poses, K, (H, W), rng, 0.06, 0.0)
         out["coarse_s"] = median_time(
-            lambda: propose(fmap, vf, clutter, cache, K, scorer=scorer), reps
+            lambda: propose(fmap, vf, clutter, cache, K, coarse, grid, scorer=scorer), reps
         )
         out["coarse_grid"] = [
             grid.azimuths,

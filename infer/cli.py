@@ -14,86 +14,93 @@ ablation): the ground truth's visible boxes of the dataset (an oracle detector),
 JSON {"image key": {"category": [[x, y, w, h], ...]}} with keys "split/scene_id/im_id" or
 image file names. --trace records every hypothesis' path through the estimator (proposed,
 refined, dropped as a duplicate, final) for `c2f eval --trace`.
+
+Exit codes: 0 done; 2 bad input (a bad argument, config, checkpoint or input, named in one line;
+every argument is checked before the model loads, and nothing is written); 1 a failed run (no
+image could be estimated, or an output could not be written). An unreadable image is skipped
+with a warning.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import json
+import math
 import sys
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from infer import predictions as preds
-from infer.coarse import CoarseConfig
-from infer.estimate import EstimateConfig, Trace
-from infer.grid import GridConfig
-from infer.predictor import InferConfig
-from infer.refine import RefineConfig
+from infer.config import InferConfig, load_infer_config
+from infer.estimate import NULL_TRACE, Trace
+from infer.paths import check_output_dir, check_output_file
 from posecore import pascal3d, records
 from posecore.records import RecordError
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
-_SECTIONS = {"grid": GridConfig, "coarse": CoarseConfig, "refine": RefineConfig,
-             "estimate": EstimateConfig}  # fmt: skip
-
-
-def _build(cls, data: dict, where: str):
-    if not isinstance(data, dict):
-        raise ValueError(f"{where}: expected a mapping, got {type(data).__name__}")
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise ValueError(f"{where}: unknown field(s) {unknown}; known: {sorted(names)}")
-    kw = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
-    return cls(**kw)
-
-
-def load_infer_config(path: str | None) -> InferConfig:
-    """An InferConfig from a YAML preset with sections grid, coarse, refine, estimate and the
-    keys image_size, image_scale, cache_dir; defaults when path is None."""
-    if path is None:
-        return InferConfig()
-    p = Path(path)
-    if not p.is_file():
-        raise ValueError(f"--config: file not found: {p}")
-    data = yaml.safe_load(p.read_text()) or {}
-    kw = {}
-    for key, value in data.items():
-        if key in _SECTIONS:
-            kw[key] = _build(_SECTIONS[key], value, f"{p}:{key}")
-        elif key == "image_size":
-            kw[key] = tuple(value) if value is not None else None
-        elif key == "image_scale":
-            kw[key] = None if value is None else float(value)
-        elif key == "cache_dir":
-            kw[key] = value
-        else:
-            raise ValueError(
-                f"{p}: unknown key {key!r}; known: {sorted(_SECTIONS)} + image_size, image_scale, "
-                "cache_dir"
-            )
-    return InferConfig(**kw)
 
 
 def _parse_K(text: str | None, width: int, height: int) -> np.ndarray:
+    """The camera of a plain image: --K fx,fy,cx,cy, or PASCAL3D+'s focal at the centre."""
     if text is None:
         f = pascal3d.PASCAL3D_VIEWPORT
         return np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1]])
-    try:
-        fx, fy, cx, cy = (float(x) for x in text.split(","))
-    except ValueError:
-        raise ValueError(f"--K: expected fx,fy,cx,cy, got {text!r}") from None
+    fx, fy, cx, cy = _K_numbers(text)
     return np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1]])
 
 
-def iter_inputs(path: Path, split: str | None, K_text: str | None):
-    """Yield (key, image path, K or None (from --K after decoding), split, scene_id, im_id,
-    frame or None) for a dataset folder, an image folder or one image."""
+def _K_numbers(text: str) -> tuple[float, float, float, float]:
+    """fx, fy, cx, cy of --K; ValueError naming --K when malformed."""
+    try:
+        fx, fy, cx, cy = (float(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(f"--K: expected fx,fy,cx,cy (four numbers), got {text!r}") from None
+    if not all(math.isfinite(x) for x in (fx, fy, cx, cy)) or fx <= 0 or fy <= 0:
+        raise ValueError(f"--K: expected finite numbers with fx, fy > 0, got {text!r}")
+    return fx, fy, cx, cy
+
+
+def _check_device(text: str) -> None:
+    import torch
+
+    try:
+        dev = torch.device(text)
+    except (RuntimeError, ValueError):
+        raise ValueError(f"--device: expected cpu, cuda or cuda:N, got {text!r}") from None
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ValueError(f"--device: {text} requested, but CUDA is not available here")
+        if dev.index is not None and dev.index >= torch.cuda.device_count():
+            n = torch.cuda.device_count()
+            raise ValueError(f"--device: {text} requested, but this machine has {n} GPU(s)")
+
+
+def _read_boxes(path: str) -> dict[str, dict[str, list[list[float]]]]:
+    """The --boxes file: {"image key": {"category": [[x, y, w, h], ...]}}, checked."""
+    data = records.read_json(path)
+    if not isinstance(data, dict):
+        raise ValueError(f"--boxes: {path}: expected a mapping of image keys, got {data!r:.60}")
+    for key, per_cat in data.items():
+        if not isinstance(per_cat, dict):
+            raise ValueError(f"--boxes: {path}[{key!r}]: expected a mapping of categories")
+        for cat, boxes in per_cat.items():
+            where = f"--boxes: {path}[{key!r}][{cat!r}]"
+            if not isinstance(boxes, list):
+                raise ValueError(f"{where}: expected a list of [x, y, w, h], got {boxes!r:.60}")
+            for i, b in enumerate(boxes):
+                ok = isinstance(b, list) and len(b) == 4
+                ok = ok and all(isinstance(x, int | float) and not isinstance(x, bool) for x in b)
+                ok = ok and all(math.isfinite(x) for x in b) and b[2] > 0 and b[3] > 0
+                if not ok:
+                    raise ValueError(f"{where}[{i}]: expected [x, y, w, h], w, h > 0, got {b!r}")
+    return data
+
+
+def iter_inputs(path: Path, split: str | None):
+    """Yield (key, image path, K or None (plain images: --K after decoding), split, scene_id,
+    im_id, frame or None) for a dataset folder, an image folder or one image."""
     if (path / "dataset.json").is_file():
         splits = (
             [split]
@@ -135,7 +142,44 @@ def _gt_boxes(frame, info) -> dict[str, list[list[float]]]:
     return boxes
 
 
+def _prepare(args) -> tuple[InferConfig, list, records.DatasetInfo | None, dict | None]:
+    """Everything checked before the model loads or any output is touched: (config, inputs,
+    the dataset's info or None, the --boxes file or None); ValueError names the argument."""
+    cfg = load_infer_config(args.config)
+    if args.no_multi_object:
+        cfg = replace(cfg, estimate=replace(cfg.estimate, multi_object=False))
+    check_output_file(args.out, "--out")
+    for flag, value in (("--trace", args.trace), ("--bop-csv", args.bop_csv)):
+        if value is not None:
+            check_output_file(value, flag)
+    if args.viz is not None:
+        check_output_dir(args.viz, "--viz")
+    if args.max_images is not None and args.max_images < 1:
+        raise ValueError(f"--max-images: expected an integer >= 1, got {args.max_images}")
+    _check_device(args.device)
+    inp = Path(args.input)
+    is_dataset = (inp / "dataset.json").is_file()
+    if args.K is not None:
+        _K_numbers(args.K)
+        if is_dataset:
+            raise ValueError(f"--K: {inp} is a dataset, whose images have their own camera")
+    if args.split is not None and not is_dataset:
+        raise ValueError(f"--split: {inp} is not a dataset folder (no dataset.json)")
+    if args.boxes is not None and args.init != "boxes":
+        raise ValueError("--boxes: only with --init boxes")
+    if args.init == "boxes" and args.boxes is None and not is_dataset:
+        raise ValueError("--init boxes: needs --boxes FILE or a dataset --input")
+    box_file = _read_boxes(args.boxes) if args.boxes else None
+    info = records.read_dataset_info(inp) if is_dataset else None
+    items = list(iter_inputs(inp, args.split))
+    if args.max_images:
+        items = items[: args.max_images]
+    return cfg, items, info, box_file
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Exit codes: 0 done, 2 bad input (nothing written), 1 a failed run (no image could be
+    estimated, or an output could not be written)."""
     ap = argparse.ArgumentParser(prog="c2f infer", description=__doc__.splitlines()[0])
     ap.add_argument("--checkpoint", required=True)
     ap.add_argument("--input", required=True)
@@ -145,7 +189,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--init", choices=["generative", "boxes"], default="generative")
     ap.add_argument("--boxes", help="JSON of 2D boxes for --init boxes")
-    ap.add_argument("--no-multi-object", action="store_true", help="ablate pixel competition")
+    ap.add_argument(
+        "--no-multi-object",
+        action="store_true",
+        help="ablate pixel competition (as estimate.multi_object: false)",
+    )
     ap.add_argument("--split", help="dataset split (default: all)")
     ap.add_argument("--K", help="fx,fy,cx,cy for plain images")
     ap.add_argument("--bop-csv", help="also write the BOP results CSV here")
@@ -153,30 +201,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trace", help="also write every hypothesis' path (c2f eval --trace)")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
-    from tqdm import tqdm
 
     try:
-        cfg = load_infer_config(args.config)
+        cfg, items, info, box_file = _prepare(args)
         from infer.predictor import Predictor
 
         predictor = Predictor(args.checkpoint, args.device, cfg)
-        inp = Path(args.input)
-        info = records.read_dataset_info(inp) if (inp / "dataset.json").is_file() else None
         if info is not None and not set(info.categories) & set(predictor.categories):
             raise ValueError(
                 f"--checkpoint: {args.checkpoint} is a model of {predictor.categories}, but the "
-                f"dataset {inp} has only {sorted(info.categories)}"
+                f"dataset {args.input} has only {sorted(info.categories)}"
             )
-        box_file = json.loads(Path(args.boxes).read_text()) if args.boxes else None
-        items = list(iter_inputs(inp, args.split, args.K))
-    except (ValueError, RecordError, OSError) as exc:
+    except (ValueError, OSError) as exc:  # ConfigError, RecordError, CheckpointError too
         print(f"c2f infer: {exc}", file=sys.stderr)
         return 2
-    if args.max_images:
-        items = items[: args.max_images]
-    if args.init == "boxes" and box_file is None and info is None:
-        print("c2f infer: --init boxes needs --boxes FILE or a dataset --input", file=sys.stderr)
-        return 2
+    from tqdm import tqdm
+
     out_images, failed, traces = [], 0, []
     cuboids = {m.name: (m.mesh.lower, m.mesh.upper) for m in predictor.models}
     bar = tqdm(items, desc="images", unit="img", disable=args.quiet)
@@ -189,11 +229,11 @@ def main(argv: list[str] | None = None) -> int:
             if args.init == "boxes":
                 boxes = (
                     box_file.get(key, box_file.get(path.name, {}))
-                    if box_file
+                    if box_file is not None
                     else _gt_boxes(frame, info)
                 )
-            trace = Trace() if args.trace else None
-            ests, timing = predictor.predict(rgb, K, boxes, not args.no_multi_object, trace)
+            trace = Trace() if args.trace else NULL_TRACE
+            ests, timing = predictor.predict(rgb, K, boxes, trace)
         except (RecordError, ValueError) as exc:
             warnings.warn(f"{path}: skipped ({exc})", stacklevel=1)
             failed += 1
@@ -208,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
             objs.append(preds.PredictedObject(e.category, e.score, e.cam_from_obj, vp))
         total = timing["features"] + timing["estimate"]
         out_images.append(preds.ImagePrediction(sp, sid, im_id, str(path), total, objs))
-        if trace is not None:
+        if isinstance(trace, Trace):
             traces.append({"split": sp, "scene_id": sid, "im_id": im_id, "image": str(path),
                            "events": trace.events})  # fmt: skip
         if args.viz:
@@ -222,20 +262,32 @@ def main(argv: list[str] | None = None) -> int:
                     if o.cam_from_obj is not None and (o.c2f is None or o.c2f.role == "target")
                 ]
             name = key.replace("/", "_") + ".png"
-            write_overlay(Path(args.viz) / name, rgb, K, ests, cuboids, timing["prepared"],
-                          predictor.models, gt)  # fmt: skip
+            try:
+                write_overlay(Path(args.viz) / name, rgb, K, ests, cuboids, timing["prepared"],
+                              predictor.models, gt)  # fmt: skip
+            except OSError as exc:
+                print(f"c2f infer: --viz: cannot write {name}: {exc}", file=sys.stderr)
+                return 1
         bar.set_postfix(objects=len(objs), s=f"{total:.1f}")
-    preds.write(args.out, out_images, str(args.checkpoint), predictor.categories)
-    if args.trace:
-        from infer.trace import write_trace
+    if items and not out_images:
+        print(f"c2f infer: none of the {len(items)} images could be estimated ({failed} "
+              f"skipped, see the warnings); nothing written", file=sys.stderr)  # fmt: skip
+        return 1
+    try:
+        preds.write(args.out, out_images, str(args.checkpoint), predictor.categories)
+        if args.trace:
+            from infer.trace import write_trace
 
-        write_trace(args.trace, traces, str(args.checkpoint))
-    if args.bop_csv:
-        obj_ids = {}
-        if info is not None:
-            for oid, m in sorted(info.models.items()):
-                obj_ids.setdefault(m.category, oid)
-        preds.write_bop_csv(args.bop_csv, out_images, obj_ids)
+            write_trace(args.trace, traces, str(args.checkpoint))
+        if args.bop_csv:
+            obj_ids = {}
+            if info is not None:
+                for oid, m in sorted(info.models.items()):
+                    obj_ids.setdefault(m.category, oid)
+            preds.write_bop_csv(args.bop_csv, out_images, obj_ids)
+    except OSError as exc:
+        print(f"c2f infer: cannot write the outputs: {exc}", file=sys.stderr)
+        return 1
     n_obj = sum(len(im.objects) for im in out_images)
     print(f"c2f infer: {len(out_images)} images, {n_obj} objects, {failed} skipped -> {args.out}")
-    return 0 if out_images or not items else 1
+    return 0

@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from infer.refine import ImageScores, RefineConfig, refine
+from infer.config import RefineConfig
+from infer.refine import ImageScores, refine
 from posecore import metrics, pascal3d, se3
 from posecore.cuboid import make_cuboid
 from posecore.pascal3d import Viewpoint

@@ -1,4 +1,4 @@
-"""Coarse stage: generative 6D proposals by scoring a sparse pose grid (METHOD.md section 5).
+"""Coarse stage: generative 6D proposals by scoring a sparse pose grid (docs/method.md section 5).
 
 Nothing is rendered per image: with the cached vertex offsets and visibility of every
 (rotation, distance) (infer.grid), a hypothesis at location l scores
@@ -18,7 +18,7 @@ distances at each peak make proposals.
 
 from __future__ import annotations
 
-import itertools
+import typing
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
@@ -26,63 +26,12 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from infer.grid import GridConfig, PoseCache
+from infer.config import CoarseConfig, GridConfig, Objective
+from infer.grid import PoseCache
 from posecore import pascal3d
 from posecore.pascal3d import Viewpoint
 
-
-@dataclass(frozen=True)
-class CoarseConfig:
-    grid: GridConfig = GridConfig()
-    #: what ranks locations, rotations and distances, per hypothesis, sampled at its visible
-    #: vertices: "evidence" (default), the silhouette's area over the map's times the mean
-    #: margin over clutter, i.e. the confidence rule's sum over the silhouette of (object -
-    #: clutter) score; "margin", the mean margin alone (the reference's kind of score), which
-    #: favours small hypotheses inside an object (all their vertices on it) and put proposals
-    #: at 2.6 times the true distance (median, README "Results"); "gain", the area times the
-    #: mean max(margin, 0) (the fine stage's 1 - loss), which favours oversized ones (0.45).
-    objective: str = "evidence"
-    #: minimum mean margin over clutter (of the best hypothesis at a peak, whatever the
-    #: objective) for a peak to become a proposal
-    threshold: float = 0.05
-    #: non-maximum suppression window, in grid locations
-    nms_window: int = 5
-    #: proposals kept: peaks (best first) x the best distinct rotations at each peak
-    max_peaks: int = 6
-    #: peaks kept even below the threshold (the best ones), so that an image always gets
-    #: this many proposals; the confidence of the refined result ranks them afterwards
-    min_peaks: int = 1
-    per_peak: int = 2
-    #: rotations at one peak closer than this (degrees) count as one
-    min_rotation_gap_deg: float = 45.0
-    #: 0: the per_peak rotations at a peak are the best by coarse score. n > 0: the n best
-    #: grid hypotheses at each peak are rendered and the per_peak rotations taken in the
-    #: order of `rerank_by` (infer.estimate): a rendered check of the coarse score, measured
-    #: only with the margin objective (README, "Commands").
-    rerank_candidates: int = 0
-    #: "loss": the fine stage's render-and-compare loss; "evidence": the confidence rule's
-    #: sum over the silhouette of (object - clutter) score
-    rerank_by: str = "loss"
-    #: what orders the rotations at a peak (or box), each at its best distance by the
-    #: objective: "objective" (the objective itself) or "margin" (the mean margin of the
-    #: visible vertices, which judges the match of the features without the size)
-    rotations_by: str = "objective"
-
-    def __post_init__(self) -> None:
-        if self.objective not in ("margin", "gain", "evidence"):
-            raise ValueError(
-                f"objective: expected 'margin', 'gain' or 'evidence', got {self.objective!r}"
-            )
-        if self.rerank_by not in ("loss", "evidence"):
-            raise ValueError(f"rerank_by: expected 'loss' or 'evidence', got {self.rerank_by!r}")
-        if self.rotations_by not in ("objective", "margin"):
-            raise ValueError(
-                f"rotations_by: expected 'objective' or 'margin', got {self.rotations_by!r}"
-            )
-        if self.rotations_by == "margin" and self.objective == "gain":
-            raise ValueError("rotations_by 'margin' needs objective 'evidence' or 'margin'")
-        if self.rerank_candidates < 0:
-            raise ValueError(f"rerank_candidates: expected >= 0, got {self.rerank_candidates}")
+OBJECTIVES: tuple[str, ...] = typing.get_args(Objective)
 
 
 @dataclass(frozen=True)
@@ -142,17 +91,19 @@ class GridScorer:
         feature_map: torch.Tensor,
         vertex_features: torch.Tensor,
         clutter: torch.Tensor,
+        objective: Objective,
         explained: torch.Tensor | None = None,
-        objective: str = "margin",
     ) -> torch.Tensor:
         """Scores (R, D, L) for feature_map (C, H, W), vertex_features (V, C), clutter (C,):
-        per hypothesis the mean margin over clutter of its visible vertices ("margin"), that
-        times its silhouette's fraction of the map ("evidence"), or the area fraction times
-        their mean max(margin, 0) ("gain"); see CoarseConfig.objective.
+        per hypothesis the mean margin over clutter of its visible vertices ("margin"), or
+        that times its silhouette's fraction of the map ("evidence"); the objective is the
+        configured one (CoarseConfig.objective), there is no default here.
 
         explained: optional (H, W) bool of pixels already explained by found objects; their
         margins are set to 0 (neutral) so that further objects can emerge beside and behind.
         """
+        if objective not in OBJECTIVES:
+            raise ValueError(f"objective: expected one of {list(OBJECTIVES)}, got {objective!r}")
         C, H, W = feature_map.shape
         if (H, W) != tuple(self.size):
             raise ValueError(f"feature_map: expected size {self.size}, got {(H, W)}")
@@ -160,8 +111,6 @@ class GridScorer:
         margins = vertex_features.float() @ f - (clutter.float() @ f)[None, :]
         if explained is not None:
             margins = margins * (~explained.reshape(1, H * W)).float()
-        if objective == "gain":
-            margins = margins.clamp(min=0.0)
         p = self.pad
         flat = F.pad(margins.reshape(-1, H, W), (p, p, p, p)).reshape(-1)
         flat = torch.cat([flat, torch.zeros(self.Hp * self.Wp)])
@@ -169,7 +118,7 @@ class GridScorer:
         for li, shift in enumerate(self.shifts):
             out[li] = F.embedding_bag(self.start, flat[shift:, None], mode="sum")[:, 0]
         out = out.T / self.counts[:, None]
-        if objective in ("gain", "evidence"):
+        if objective == "evidence":
             out = out * self.area_fraction[:, None]
         return out.reshape(self.n_r, self.n_d, len(self.shifts))
 
@@ -185,31 +134,15 @@ def peaks(location_scores: np.ndarray, window: int, threshold: float) -> list[in
 
 
 def _proposals_at(
-    scores_rd: torch.Tensor,
-    li: int,
-    cache: PoseCache,
-    locations,
-    K,
-    W,
-    rotation_key: torch.Tensor | None = None,
+    scores_rd: torch.Tensor, li: int, cache: PoseCache, locations, K, W
 ) -> Iterator[Proposal]:
     """The (rotation, distance) hypotheses at location li of scores (R, D, L), best first, as
-    Proposals tagged with li as their peak (made lazily: callers take a few).
-
-    rotation_key: optional (R, D, L) scores that rank the rotations instead (each rotation at
-    its best distance by scores_rd): e.g. the mean margin, while the evidence picks the size.
-    """  # fmt: skip
+    Proposals tagged with li as their peak (made lazily: callers take a few)."""
     n_d = scores_rd.shape[1]
     flat = scores_rd[:, :, li].reshape(-1)
     u, v = (float(x) for x in locations[li])
     dists = cache.distances(K[0, 0], W)
-    if rotation_key is None:
-        order = torch.argsort(flat, descending=True).tolist()
-    else:
-        best_d = scores_rd[:, :, li].argmax(dim=1)  # (R,)
-        by_rot = rotation_key[:, :, li].max(dim=1).values  # (R,)
-        order = [int(r) * n_d + int(best_d[r]) for r in torch.argsort(by_rot, descending=True)]
-    for best in order:
+    for best in torch.argsort(flat, descending=True).tolist():
         ri, ki = divmod(best, n_d)
         a, e, th = (float(x) for x in cache.angles[ri])
         vp = Viewpoint(a, e, th, float(dists[ki]), u, v, float(K[0, 0]))
@@ -235,65 +168,52 @@ def _angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
 
 
+def _select_at(scores, li, cache, locations, K, W, config: CoarseConfig) -> list[Proposal]:
+    """At location li: the per_peak best rotations at least min_rotation_gap_deg apart."""
+    ranked = _proposals_at(scores, li, cache, locations, K, W)
+    return distinct_rotations(ranked, config.per_peak, config.min_rotation_gap_deg)
+
+
 def propose(
     feature_map: torch.Tensor,
     vertex_features: torch.Tensor,
     clutter: torch.Tensor,
     cache: PoseCache,
     K: np.ndarray,
-    config: CoarseConfig = CoarseConfig(),
+    config: CoarseConfig,
+    grid: GridConfig,
     scorer: GridScorer | None = None,
     explained: torch.Tensor | None = None,
+    min_peaks: int | None = None,
 ) -> list[Proposal]:
     """Proposals for one feature map (C, H, W) with intrinsics K (3, 3) of that map: peaks of
     the location map (max over rotation and distance), best first.
 
-    scorer: a GridScorer for this cache, map size and the grid's locations (built here when
-    not given; reuse it across images of one size). explained: see GridScorer.
+    grid: the grid the cache was built for (its locations). scorer: a GridScorer for this
+    cache, map size and the grid's locations (built here when not given; reuse it across
+    images of one size). explained: see GridScorer. min_peaks: peaks kept below the threshold
+    (default config.min_peaks; the estimator's later proposal rounds pass 0).
     """
     C, H, W = feature_map.shape
     if scorer is None:
-        scorer = GridScorer(cache, (H, W), config.grid.location_pixels(H, W))
-    scores = scorer(feature_map, vertex_features, clutter, explained, config.objective)
+        scorer = GridScorer(cache, (H, W), grid.location_pixels(H, W))
+    scores = scorer(feature_map, vertex_features, clutter, config.objective, explained)
     flat = scores.reshape(-1, scores.shape[2])  # (R * D, L)
     loc_map, best = flat.max(dim=0)
-    nx, ny = config.grid.locations
+    nx, ny = grid.locations
     top = peaks(loc_map.numpy().reshape(ny, nx), config.nms_window, -np.inf)
     # the threshold is on the mean margin of each peak's best hypothesis
     if config.objective == "margin":
         support = loc_map
-    elif config.objective == "evidence":  # evidence = margin x area: no second pass
+    else:  # evidence = margin x area fraction: the margin without a second pass
         support = loc_map / scorer.area_fraction.clamp(min=1e-12)[best]
-    else:
-        margin = scorer(feature_map, vertex_features, clutter, explained).reshape(flat.shape)
-        support = margin.gather(0, best[None])[0]
+    n_min = config.min_peaks if min_peaks is None else min_peaks
     above = [li for li in top if float(support[li]) > config.threshold]
-    top = above + [li for li in top if li not in above][: max(0, config.min_peaks - len(above))]
-    key = _rotation_key(scores, scorer, config)
+    top = above + [li for li in top if li not in above][: max(0, n_min - len(above))]
     out = []
     for li in top[: config.max_peaks]:
-        out += _select_at(scores, li, cache, scorer.locations, K, W, config, key)
+        out += _select_at(scores, li, cache, scorer.locations, K, W, config)
     return out
-
-
-def _rotation_key(scores, scorer: GridScorer, config: CoarseConfig) -> torch.Tensor | None:
-    """The (R, D, L) scores that order the rotations at a peak when they are not the
-    objective's own (CoarseConfig.rotations_by), else None."""
-    if config.rotations_by != "margin" or config.objective == "margin":
-        return None
-    # evidence = margin x area fraction: the margins without a second pass
-    return scores / scorer.area_fraction.clamp(min=1e-12).reshape(scores.shape[:2])[:, :, None]
-
-
-def _select_at(
-    scores, li, cache, locations, K, W, config: CoarseConfig, rotation_key=None
-) -> list[Proposal]:
-    """At location li: the per_peak best distinct rotations, or (rerank_candidates > 0) the
-    rerank_candidates best hypotheses for the estimator to render and choose from."""
-    ranked = _proposals_at(scores, li, cache, locations, K, W, rotation_key)
-    if config.rerank_candidates:
-        return list(itertools.islice(ranked, config.rerank_candidates))
-    return distinct_rotations(ranked, config.per_peak, config.min_rotation_gap_deg)
 
 
 def propose_at(
@@ -303,17 +223,16 @@ def propose_at(
     cache: PoseCache,
     K: np.ndarray,
     locations: np.ndarray,
-    config: CoarseConfig = CoarseConfig(),
+    config: CoarseConfig,
 ) -> list[Proposal]:
     """Proposals at given locations (L, 2), pixels of the object origin (box initialisation:
     the location is a 2D box's centre): at each, what a peak of the generative search gives
-    (the best `config.per_peak` distinct rotations, or the candidates to rerank), so that
-    both initialisations give the fine stage the same starts per object."""
+    (the best `config.per_peak` distinct rotations), so that both initialisations give the
+    fine stage the same starts per object."""
     C, H, W = feature_map.shape
     scorer = GridScorer(cache, (H, W), locations)
-    scores = scorer(feature_map, vertex_features, clutter, objective=config.objective)
-    key = _rotation_key(scores, scorer, config)
+    scores = scorer(feature_map, vertex_features, clutter, config.objective)
     out = []
     for li in range(len(locations)):
-        out += _select_at(scores, li, cache, scorer.locations, K, W, config, key)
+        out += _select_at(scores, li, cache, scorer.locations, K, W, config)
     return out

@@ -14,9 +14,13 @@ error). The gate is why a confident prediction elsewhere in the image (on an occ
 duplicate) does not use up a target that another prediction got right: without it, on the
 40-scenes-per-level set, two L2 targets and one L3 target of the generative run were scored
 by a prediction 6-8 m (over a car's length) away while a 14-19 degree one sat on them
-(README, "Results"). The mAP rule likewise uses up a ground truth only with a true positive.
+(docs/results.md). The mAP rule likewise uses up a ground truth only with a true positive.
 ADD over the 26 cuboid points of the category cuboid in dataset.json, in the dataset's length
 unit.
+
+Exit codes: 0 done; 2 bad input (an unreadable or malformed predictions, dataset or trace file,
+a bad threshold or --out, named in one line; nothing written); 1 a failed run (no labelled
+target among the predicted images: nothing to score, or an output could not be written).
 """
 
 from __future__ import annotations
@@ -31,9 +35,9 @@ from pathlib import Path
 import numpy as np
 
 from infer import predictions as preds
+from infer.paths import check_output_file
 from posecore import metrics, records
 from posecore.cuboid import add_keypoints, diagonal
-from posecore.records import RecordError
 
 
 @dataclass
@@ -52,7 +56,8 @@ def evaluate(
     rot_threshold: float = math.pi / 3,
     add_threshold: float = 5.0,
 ) -> dict:
-    """The metrics dict of ARCHITECTURE.md: overall, per_category, per_level."""
+    """The metrics dict of docs/design.md ("Predictions and metrics"): overall,
+    per_category, per_level."""
     images, checkpoint, model_categories = preds.read(pred_path)
     info = records.read_dataset_info(gt_root)
     # Score the model's categories (all the dataset's when the predictions do not say).
@@ -202,13 +207,27 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trace", help="trace from c2f infer --trace: where answers were lost")
     args = ap.parse_args(argv)
     try:
+        if not 0 < args.rot_threshold <= math.pi:
+            raise ValueError(
+                f"--rot-threshold: expected radians in (0, pi], got {args.rot_threshold}"
+            )
+        if not 0 < args.add_threshold < math.inf:
+            raise ValueError(f"--add-threshold: expected a number > 0, got {args.add_threshold}")
+        if args.out:
+            out = Path(args.out)
+            for path in (out, out.with_suffix(".md"), out.with_suffix(".png")):
+                check_output_file(path, "--out")
         result = evaluate(args.pred, args.gt, args.split, args.rot_threshold, args.add_threshold)
         if args.trace:
             from infer import trace
 
             result["trace"] = trace.analyse(args.trace, args.gt)
-    except RecordError as exc:
+    except ValueError as exc:  # RecordError included: the message names the file and field
         print(f"c2f eval: {exc}", file=sys.stderr)
+        return 2
+    if not result["overall"]["n"]:
+        print(f"c2f eval: nothing to score: no labelled target of {args.gt} is in an image of "
+              f"{args.pred}; nothing written", file=sys.stderr)  # fmt: skip
         return 1
     table = markdown_table(result)
     if args.trace:
@@ -217,8 +236,12 @@ def main(argv: list[str] | None = None) -> int:
     print(table)
     if args.out:
         out = Path(args.out)
-        records.atomic_write_json(out, result)
-        out.with_suffix(".md").write_text(table)
-        if result["per_level"]:
-            plot_accuracy_by_level(result, out.with_suffix(".png"))
+        try:
+            records.atomic_write_json(out, result)
+            records.atomic_write_bytes(out.with_suffix(".md"), table.encode("utf-8"))
+            if result["per_level"]:
+                plot_accuracy_by_level(result, out.with_suffix(".png"))
+        except OSError as exc:
+            print(f"c2f eval: cannot write the outputs: {exc}", file=sys.stderr)
+            return 1
     return 0

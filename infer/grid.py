@@ -14,7 +14,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-import math
 import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -23,53 +22,12 @@ import cv2
 import numpy as np
 import torch
 
+from infer.config import GridConfig
 from posecore import pascal3d
 from posecore.cuboid import CuboidMesh
 from posecore.diff import rasterize, transform_points, vertex_visibility
 
 CACHE_VERSION = 1
-
-
-@dataclass(frozen=True)
-class GridConfig:
-    """Counts and ranges of the pose grid (angles in degrees; sizes as fractions)."""
-
-    azimuths: int = 12
-    elevations: int = 3
-    thetas: int = 3
-    elevation_range: tuple[float, float] = (-15.0, 45.0)
-    theta_range: tuple[float, float] = (-20.0, 20.0)
-    locations: tuple[int, int] = (9, 9)  # (nx, ny) over the feature map
-    distances: int = 9
-    #: apparent size = cuboid diameter / feature-map width, log-spaced in this range
-    size_range: tuple[float, float] = (0.15, 1.0)
-
-    def angles(self) -> np.ndarray:
-        """(R, 3) radians: every (azimuth, elevation, theta) of the grid."""
-        az = np.arange(self.azimuths) * 2 * math.pi / self.azimuths
-        el = _span(self.elevation_range, self.elevations)
-        th = _span(self.theta_range, self.thetas)
-        A, E, T = np.meshgrid(az, np.radians(el), np.radians(th), indexing="ij")
-        return np.stack([A.ravel(), E.ravel(), T.ravel()], axis=1)
-
-    def sizes(self) -> np.ndarray:
-        """(D,) apparent sizes."""
-        lo, hi = self.size_range
-        if self.distances == 1:
-            return np.array([math.sqrt(lo * hi)])
-        return np.geomspace(lo, hi, self.distances)
-
-    def location_pixels(self, height: int, width: int) -> np.ndarray:
-        """(L, 2) pixel (u, v) of each location: centres of an nx x ny partition of the map."""
-        nx, ny = self.locations
-        us = (np.arange(nx) + 0.5) * width / nx - 0.5
-        vs = (np.arange(ny) + 0.5) * height / ny - 0.5
-        U, V = np.meshgrid(us, vs, indexing="xy")  # (ny, nx)
-        return np.stack([U.ravel(), V.ravel()], axis=1)
-
-
-def _span(rng: tuple[float, float], n: int) -> np.ndarray:
-    return np.array([(rng[0] + rng[1]) / 2]) if n == 1 else np.linspace(rng[0], rng[1], n)
 
 
 @dataclass
@@ -122,10 +80,6 @@ def _key(mesh: CuboidMesh, grid: GridConfig, fxw: float, fyw: float) -> str:
     for arr in (mesh.vertices, mesh.faces):
         h.update(np.ascontiguousarray(arr).tobytes())
     return h.hexdigest()[:20]
-
-
-def default_cache_dir() -> Path:
-    return Path(os.environ.get("C2F_CACHE", Path.home() / ".cache" / "c2f-pose")) / "coarse"
 
 
 #: width (pixels) of the virtual camera the cache is computed with

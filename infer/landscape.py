@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from infer.paths import check_output_file
 from infer.refine import ImageScores, render_and_compare_loss
 from posecore import pascal3d, records
 from posecore.diff import transform_points
@@ -79,6 +80,8 @@ def plot_landscape(landscape: dict, path: str | Path, title: str = "") -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Exit codes: 0 done, 2 bad input (argument, dataset, image or checkpoint, named in one
+    line; nothing written), 1 a failed run (the plot could not be written)."""
     ap = argparse.ArgumentParser(prog="c2f viz landscape", description=__doc__.splitlines()[0])
     ap.add_argument("--checkpoint", required=True)
     ap.add_argument("--input", required=True, help="dataset folder")
@@ -88,29 +91,47 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gt-id", type=int, default=0, help="the ground-truth object to centre on")
     ap.add_argument("--out", required=True, help="PNG")
     args = ap.parse_args(argv)
-    from infer.predictor import Predictor
-
     try:
+        check_output_file(args.out, "--out", (".png", ".pdf", ".svg"))
+        where = f"{args.split}/{args.scene}"
         scene = records.scene_dir(args.input, args.split, args.scene)
-        frame = {f.im_id: f for f in records.read_scene_labels(scene)}[args.im]
+        if not scene.is_dir():
+            raise ValueError(f"--scene: no scene {where} in {args.input} ({scene} not found)")
+        frames = {f.im_id: f for f in records.read_scene_labels(scene)}
+        if args.im not in frames:
+            raise ValueError(f"--im: scene {where} has no image {args.im} ({sorted(frames)})")
+        frame = frames[args.im]
+        if not 0 <= args.gt_id < len(frame.objects):
+            n = len(frame.objects)
+            raise ValueError(f"--gt-id: image {where}/{args.im} has {n} objects, not {args.gt_id}")
         obj = frame.objects[args.gt_id]
+        if obj.cam_from_obj is None:
+            raise ValueError(f"--gt-id: object {args.gt_id} of {where}/{args.im} has no pose label")
         info = records.read_dataset_info(args.input)
         category = info.category_of(obj.obj_id)
+        rgb = records.read_rgb(records.find_rgb(scene, args.im))
+        from infer.predictor import Predictor
+
         predictor = Predictor(args.checkpoint)
-        model = {m.name: m for m in predictor.models}[category]
-    except (KeyError, IndexError, records.RecordError, ValueError) as exc:
-        print(f"c2f viz landscape: {exc!r}", file=sys.stderr)
+        models = {m.name: m for m in predictor.models}
+        if category not in models:
+            raise ValueError(
+                f"--checkpoint: a model of {sorted(models)}, but the object is a {category}"
+            )
+    except ValueError as exc:  # RecordError and CheckpointError are ValueErrors
+        print(f"c2f viz landscape: {exc}", file=sys.stderr)
         return 2
-    if obj.cam_from_obj is None:
-        print("c2f viz landscape: that object has no pose label", file=sys.stderr)
-        return 2
-    rgb = records.read_rgb(records.find_rgb(scene, args.im))
+    model = models[category]
     prep = predictor.prepare(rgb, frame.camera.K)
     scores = ImageScores.compute(prep.feature_map, model.vertex_features, model.clutter)
     land = loss_landscape(scores, model.mesh, prep.K_feat, obj.cam_from_obj)
-    plot_landscape(
-        land, args.out, f"{category}: {args.split}/{args.scene}/{args.im} gt {args.gt_id}"
-    )
+    try:
+        plot_landscape(
+            land, args.out, f"{category}: {args.split}/{args.scene}/{args.im} gt {args.gt_id}"
+        )
+    except OSError as exc:
+        print(f"c2f viz landscape: cannot write {args.out}: {exc}", file=sys.stderr)
+        return 1
     print(f"c2f viz landscape: wrote {args.out}")
     return 0
 

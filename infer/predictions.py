@@ -1,4 +1,4 @@
-"""Predictions files: our JSON (ARCHITECTURE.md "Predictions") and the BOP results CSV.
+"""Predictions files: our JSON (docs/design.md "Predictions and metrics") and the BOP results CSV.
 
     {schema_version, checkpoint, images: [{split, scene_id, im_id, path, time_s,
       objects: [{category, score, cam_R_m2c (row-major 9), cam_t_m2c (mm), viewpoint}]}]}

@@ -10,22 +10,21 @@ padded up to multiples of 32: the canvas follows each image's size), `image_size
 canvas the image is fitted into), or the training canvas. The network is fully convolutional,
 so it need not see the training canvas: on the demo's 320 x 240 renders (trained fitted into
 192 x 256, i.e. at scale 0.8) inference at scale 1.0 raised L0 accuracy at pi/6 from 0.71 to
-0.95, because the objects cover more stride-8 cells (see the README).
+0.95, because the objects cover more stride-8 cells (docs/results.md).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from infer.coarse import CoarseConfig, propose_at
-from infer.estimate import CategoryModel, Estimate, EstimateConfig, Trace, estimate
-from infer.grid import GridConfig, default_cache_dir
-from infer.refine import RefineConfig
+from infer.coarse import propose_at
+from infer.config import InferConfig
+from infer.estimate import NULL_TRACE, CategoryModel, Estimate, NullTrace, Trace, estimate
 from posecore import imageops
 from posecore.imageops import LabelledImage
 from train.config import CANVAS_MULTIPLE
@@ -33,25 +32,6 @@ from train.config import CANVAS_MULTIPLE
 
 def _ceil_to(x: int, m: int) -> int:
     return max(m, -(-x // m) * m)
-
-
-@dataclass(frozen=True)
-class InferConfig:
-    """Inference settings (presets: configs/infer/*.yaml)."""
-
-    grid: GridConfig = GridConfig()
-    coarse: CoarseConfig = CoarseConfig()
-    refine: RefineConfig = RefineConfig()
-    estimate: EstimateConfig = EstimateConfig()
-    #: network input canvas [H, W] (multiples of 32); None = the training canvas
-    image_size: tuple[int, int] | None = None
-    #: resize every image by this factor and pad to multiples of 32 (overrides image_size)
-    image_scale: float | None = None
-    cache_dir: str | None = field(default_factory=lambda: str(default_cache_dir()))
-
-    def __post_init__(self) -> None:
-        if self.image_scale is not None and not self.image_scale > 0:
-            raise ValueError(f"image_scale: expected > 0, got {self.image_scale}")
 
 
 @dataclass
@@ -82,21 +62,16 @@ class Predictor:
         self.net, self.bank, self.train_config = loaded.model, loaded.bank, loaded.config
         self.length_unit = loaded.length_unit
         self.canvas = tuple(self.config.image_size or self.train_config.data.image_size)
-        cache_dir = Path(self.config.cache_dir) if self.config.cache_dir else None
+        cache_dir = self.config.cache_path()
         self.models = []
         for name in self.bank.categories:
             nm = self.bank[name]
             self.models.append(
                 CategoryModel(
                     name, nm.cuboid(), nm.vertex_features.detach().float().cpu(),
-                    nm.clutter_mean.detach().float().cpu(), self.config.grid, cache_dir,
+                    nm.clutter_mean.detach().float().cpu(), cache_dir,
                 )
             )  # fmt: skip
-        self.estimate_config = replace(
-            self.config.estimate,
-            coarse=replace(self.config.coarse, grid=self.config.grid),
-            refine=self.config.refine,
-        )
 
     @property
     def categories(self) -> list[str]:
@@ -143,10 +118,10 @@ class Predictor:
                 u = (x + (bw - 1) / 2) * prep.scale + prep.offset[0]
                 v = (y + (bh - 1) / 2) * prep.scale + prep.offset[1]
                 centres.append(((u + 0.5) / stride - 0.5, (v + 0.5) / stride - 0.5))
-            cache, _ = m.scorer(prep.K_feat, tuple(prep.feature_map.shape[1:]))
-            coarse = replace(self.estimate_config.coarse, grid=m.grid)
-            out[m.name] = propose_at(prep.feature_map, m.vertex_features, m.clutter, cache,
-                                     prep.K_feat, np.array(centres), coarse)  # fmt: skip
+            fmap = prep.feature_map
+            cache = m.cache(prep.K_feat, fmap.shape[2], self.config.grid)
+            out[m.name] = propose_at(fmap, m.vertex_features, m.clutter, cache, prep.K_feat,
+                                     np.array(centres), self.config.coarse)  # fmt: skip
         return out
 
     def predict(
@@ -154,19 +129,18 @@ class Predictor:
         rgb: np.ndarray,
         K: np.ndarray,
         boxes: dict[str, list[list[float]]] | None = None,
-        multi_object: bool | None = None,
-        trace: Trace | None = None,
+        trace: Trace | NullTrace = NULL_TRACE,
     ) -> tuple[list[Estimate], dict]:
         """Estimates of one image (poses cam_from_obj in the image's camera, metres or the
-        dataset's unit) and {"features": s, "estimate": s, "prepared": Prepared}; trace: see
-        infer.estimate.Trace."""
+        dataset's unit) and {"features": s, "estimate": s, "prepared": Prepared}; boxes: 2D
+        boxes per category to start from instead of the coarse search; trace: see
+        infer.estimate.Trace (default: records nothing)."""
         prep = self.prepare(rgb, K)
         t0 = time.perf_counter()
-        cfg = self.estimate_config
-        if multi_object is not None:
-            cfg = replace(cfg, multi_object=multi_object)
         init = self.box_proposals(prep, boxes) if boxes is not None else None
-        ests = estimate(prep.feature_map, prep.K_feat, self.models, cfg, init=init, trace=trace)
+        ests = estimate(
+            prep.feature_map, prep.K_feat, self.models, self.config, init=init, trace=trace
+        )
         return ests, {
             "features": prep.seconds,
             "estimate": time.perf_counter() - t0,

@@ -1,5 +1,5 @@
 """Fine stage: batched gradient refinement of 6D poses by render-and-compare of neural
-features (shared/design/METHOD.md section 6).
+features (docs/method.md section 6).
 
 Every hypothesis of an image is refined in one batch through posecore.diff at the feature-map
 resolution, with a true 3D translation and one camera K. The pose is parameterised around its
@@ -15,28 +15,12 @@ from dataclasses import dataclass
 
 import torch
 
+from infer.config import RefineConfig
 from posecore.diff import axis_angle_to_matrix, rasterize, transform_points
 from posecore.diff.checks import check_tensor
 
 #: Feature-map pixels per unit of the (u, v) parameters.
 UV_SCALE = 10.0
-
-
-@dataclass(frozen=True)
-class RefineConfig:
-    """Optimiser settings (reference: Adam lr 0.05, betas (0.4, 0.6), 300 steps, lr x 0.2 at
-    steps 100 and 200)."""
-
-    steps: int = 300
-    lr: float = 0.05
-    betas: tuple[float, float] = (0.4, 0.6)
-    milestones: tuple[int, ...] = (100, 200)
-    gamma: float = 0.2
-    #: stop when the summed best loss improved less than tol per hypothesis over `patience`
-    #: steps; checked only after the first milestone (at the initial lr Adam oscillates), and
-    #: every milestone restarts the count.
-    tol: float = 1e-6
-    patience: int = 50
 
 
 @dataclass(frozen=True)
@@ -125,14 +109,21 @@ def refine(
     cam_from_obj_init: torch.Tensor,
     config: RefineConfig | None = None,
     pixel_mask: torch.Tensor | None = None,
+    *,
+    steps: int | None = None,
+    milestones: tuple[int, ...] | None = None,
 ) -> RefineResult:
     """Refine B initial poses (B, 4, 4) against one image's scores (ImageScores).
 
     verts (V, 3) are the cuboid vertices in the object frame; K (3, 3) is the feature map's
-    intrinsics (the image's K scaled by the stride). Returns the poses with the lowest loss
-    seen per hypothesis.
+    intrinsics (the image's K scaled by the stride). steps and milestones, when given, are
+    this call's instead of the config's (the estimator's second round: its own steps at a
+    constant lr); the config is not changed. Returns the poses with the lowest loss seen per
+    hypothesis.
     """
     cfg = config or RefineConfig()
+    n_steps = cfg.steps if steps is None else int(steps)
+    stones = list(cfg.milestones if milestones is None else milestones)
     check_tensor(cam_from_obj_init, "cam_from_obj_init", (None, 4, 4))
     B = cam_from_obj_init.shape[0]
     dt = scores.vertex_scores.dtype
@@ -147,7 +138,7 @@ def refine(
     duv = torch.zeros(B, 2, dtype=dt, requires_grad=True)
     dlogd = torch.zeros(B, dtype=dt, requires_grad=True)
     opt = torch.optim.Adam([omega, duv, dlogd], lr=cfg.lr, betas=cfg.betas)
-    sched = torch.optim.lr_scheduler.MultiStepLR(opt, list(cfg.milestones), cfg.gamma)
+    sched = torch.optim.lr_scheduler.MultiStepLR(opt, stones, cfg.gamma)
 
     def pose():
         R = axis_angle_to_matrix(omega) @ R0
@@ -161,7 +152,7 @@ def refine(
     history: list[float] = []
     last_improvement, reference_best = 0, float("inf")
     step = 0
-    for step in range(1, cfg.steps + 1):
+    for step in range(1, n_steps + 1):
         R, t = pose()
         loss = render_and_compare_loss(scores, transform_points(R, t, verts), faces, K, pixel_mask)
         with torch.no_grad():
@@ -175,11 +166,11 @@ def refine(
         opt.step()
         sched.step()
         total_best = float(best_loss.sum())
-        if step in cfg.milestones:
+        if step in stones:
             last_improvement = step  # a smaller lr gets a fresh `patience` to improve
         if total_best < reference_best - cfg.tol * B:
             reference_best, last_improvement = total_best, step
-        elif step - last_improvement >= cfg.patience and step > min(cfg.milestones, default=0):
+        elif step - last_improvement >= cfg.patience and step > min(stones, default=0):
             break
     out = torch.zeros(B, 4, 4, dtype=dt)
     out[:, :3, :3] = best_R

@@ -15,7 +15,7 @@ and the stage where it was lost: "coarse" (nothing right proposed or refined), "
 second round or confidence), or "ok". "final" can exceed the accuracy `c2f eval` reports:
 there the most confident estimate near a target scores it, and a wrong one may outrank the
 right one. This is how the coarse stage's distance bias and the duplicates' flip losses were
-found (README, "Results").
+found (docs/results.md).
 """
 
 from __future__ import annotations

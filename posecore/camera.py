@@ -121,10 +121,3 @@ def unproject(pixels, depth, K) -> np.ndarray:
     depth = np.broadcast_to(as_array(depth, "depth"), (pixels.shape[0],))
     rays = np.concatenate([pixels, np.ones((pixels.shape[0], 1))], axis=1) @ np.linalg.inv(K).T
     return rays * depth[:, None]
-
-
-def pixel_ray(pixel, K) -> np.ndarray:
-    """Unit direction (3,) in the camera frame of the ray through `pixel` (2,)."""
-    pixel = as_array(pixel, "pixel", (2,))
-    d = np.linalg.solve(as_array(K, "K", (3, 3)), np.array([pixel[0], pixel[1], 1.0]))
-    return d / np.linalg.norm(d)

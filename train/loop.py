@@ -31,7 +31,7 @@ import yaml
 from train import distributed
 from train.backbones import FEATURE_STRIDE, build_feature_net, sample_at_pixels
 from train.checkpoint import read_checkpoint, save_checkpoint
-from train.config import ConfigError, TrainConfig, from_dict, to_dict
+from train.config import ConfigError, TrainConfig, to_dict
 from train.data import (
     ObjectSampleDataset,
     SampleKey,
@@ -475,9 +475,3 @@ def _check_memory_consistent(bank: NeuralMeshBank) -> None:
     torch.distributed.all_gather(gathered, d)
     if any(not torch.equal(g, gathered[0]) for g in gathered):
         raise RuntimeError(f"the memory bank differs across ranks: digests {gathered}")
-
-
-def load_config_from_checkpoint(path: str | Path) -> TrainConfig:
-    """The TrainConfig saved in a checkpoint (file or run folder)."""
-    data = read_checkpoint(path)
-    return from_dict(data["config"], where=f"{path}:config")

@@ -7,9 +7,10 @@ import pytest
 import torch
 
 from infer import grid as grid_module
-from infer.coarse import CoarseConfig, GridScorer, peaks
-from infer.estimate import CategoryModel, EstimateConfig, compete, estimate
-from infer.grid import GridConfig, build_cache
+from infer.coarse import GridScorer, peaks
+from infer.config import CoarseConfig, EstimateConfig, GridConfig, InferConfig, RefineConfig
+from infer.estimate import CategoryModel, Trace, compete, estimate
+from infer.grid import build_cache
 from posecore import metrics, pascal3d
 from posecore.cuboid import make_cuboid
 from posecore.diff import transform_points, vertex_visibility
@@ -40,7 +41,7 @@ def test_cache_scores_equal_a_direct_projection(mesh, vfeat, tmp_path):
     fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, gt, K, (H, W), rng, 0.06, 0.0)
     locs = SMALL_GRID.location_pixels(H, W)
     scorer = GridScorer(cache, (H, W), locs)
-    scores = scorer(fmap, vfeat, clutter)
+    scores = scorer(fmap, vfeat, clutter, "margin")
     margins = (vfeat @ fmap.reshape(64, -1) - clutter @ fmap.reshape(64, -1)).reshape(-1, H, W)
     # The cache holds the camera of its field-of-view bucket: project directly with that one.
     f = cache.fx_over_w * W
@@ -78,9 +79,19 @@ def _one_object(mesh, vfeat, tmp_path, seed, azimuth):
     gt = pascal3d.to_cam_from_obj(Viewpoint(azimuth, 0.3, 0.0, 25.0, 28.0, 20.0, 375.0), K)
     fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, gt, K, (H, W), rng, 0.06, 0.0)
     scorer = GridScorer(cache, (H, W), SMALL_GRID.location_pixels(H, W))
-    margin = scorer(fmap, vfeat, clutter, objective="margin")
-    evidence = scorer(fmap, vfeat, clutter, objective="evidence")
+    margin = scorer(fmap, vfeat, clutter, "margin")
+    evidence = scorer(fmap, vfeat, clutter, "evidence")
     return cache, fmap, clutter, scorer, margin, evidence
+
+
+def test_the_scorer_takes_the_objective_it_is_given(mesh, vfeat, tmp_path):
+    """No default of its own: the objective must be passed, and only a known one."""
+    cache, fmap, clutter, scorer, margin, _ = _one_object(mesh, vfeat, tmp_path, 1, 0.7)
+    with pytest.raises(TypeError):
+        scorer(fmap, vfeat, clutter)
+    with pytest.raises(ValueError, match="objective.*'gain'"):
+        scorer(fmap, vfeat, clutter, "gain")
+    torch.testing.assert_close(scorer(fmap, vfeat, clutter, "margin"), margin)
 
 
 def test_evidence_objective_is_the_silhouette_area_times_the_margin(mesh, vfeat, tmp_path):
@@ -111,28 +122,15 @@ def test_threshold_applies_to_the_margin_of_the_best_evidence_hypothesis(mesh, v
     top = int(evidence.max(0).values.argmax())
     m_star = float(margin[int(evidence[:, top].argmax()), top])
     for threshold, expected in ((m_star - 1e-4, True), (m_star + 1e-4, False)):
-        cfg = CoarseConfig(grid=SMALL_GRID, threshold=threshold, min_peaks=0)
-        props = propose(fmap, vfeat, clutter, cache, K, cfg, scorer=scorer)
+        cfg = CoarseConfig(threshold=threshold, min_peaks=0)
+        props = propose(fmap, vfeat, clutter, cache, K, cfg, SMALL_GRID, scorer=scorer)
         assert (top in {p.peak for p in props}) == expected, (threshold, m_star)
-
-
-def test_rotations_by_margin_ranks_rotations_by_margin_at_their_evidence_distance(
-    mesh, vfeat, tmp_path
-):
-    from infer.coarse import propose
-
-    cache, fmap, clutter, scorer, margin, evidence = _one_object(mesh, vfeat, tmp_path, 5, 2.0)
-    cfg = CoarseConfig(grid=SMALL_GRID, rotations_by="margin", per_peak=16, max_peaks=1,
-                       min_rotation_gap_deg=0.0)  # fmt: skip
-    props = propose(fmap, vfeat, clutter, cache, K, cfg, scorer=scorer)
-    li = props[0].peak
-    assert li == int(evidence.reshape(-1, 81).max(0).values.argmax())  # located by evidence
-    ranked = margin[:, :, li].max(1).values.argsort(descending=True).tolist()
-    assert [p.rotation_index for p in props] == ranked
-    for p in props:
-        assert p.distance_index == int(evidence[p.rotation_index, :, li].argmax())
-    with pytest.raises(ValueError, match="rotations_by"):
-        CoarseConfig(rotations_by="size")
+    # above the threshold, min_peaks keeps the best peak anyway; the call's min_peaks wins
+    cfg = CoarseConfig(threshold=m_star + 1e-4, min_peaks=1)
+    props = propose(fmap, vfeat, clutter, cache, K, cfg, SMALL_GRID, scorer=scorer)
+    assert props and props[0].peak == top
+    assert propose(fmap, vfeat, clutter, cache, K, cfg, SMALL_GRID, scorer=scorer,
+                   min_peaks=0) == []  # fmt: skip
 
 
 def test_peaks_window_and_threshold():
@@ -158,8 +156,10 @@ def _closed_loop(mesh, vfeat, vps, occlude, multi_object=True, coarse=None):
     rng = np.random.default_rng(7)
     gts = [pascal3d.to_cam_from_obj(vp, K) for vp in vps]
     fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, gts, K, (H, W), rng, 0.06, occlude)
-    model = CategoryModel("car", mesh, vfeat, clutter, GridConfig())
-    config = EstimateConfig(coarse or CoarseConfig(), multi_object=multi_object)
+    model = CategoryModel("car", mesh, vfeat, clutter)
+    config = InferConfig(
+        coarse=coarse or CoarseConfig(), estimate=EstimateConfig(multi_object=multi_object)
+    )
     ests = estimate(fmap, K, [model], config)
     errs = []
     for g in gts:
@@ -185,58 +185,6 @@ def test_closed_loop_with_the_margin_objective(mesh, vfeat):
     assert rot < 5.0 and dist < 0.02, errs
 
 
-def test_closed_loop_with_reranked_proposals(mesh, vfeat):
-    vp = Viewpoint(2.2, 0.25, 0.05, 26.0, 30.0, 21.0, 375.0)
-    for by in ("loss", "evidence"):
-        coarse = CoarseConfig(rerank_candidates=24, rerank_by=by)
-        _, errs = _closed_loop(mesh, vfeat, [vp], occlude=0.25, coarse=coarse)
-        ((rot, dist),) = errs
-        assert rot < 5.0 and dist < 0.02, (by, errs)
-
-
-def test_rerank_orders_each_peak_by_the_rendered_loss(mesh, vfeat):
-    """Candidates at two locations (as from two boxes): rerank keeps, per location and in
-    location order, per_peak rotations >= the gap apart, the first being the candidate of
-    lowest render-and-compare loss (computed here directly), and none of the others better
-    than a candidate it skipped unless too close in rotation to one kept."""
-    from infer.coarse import propose_at
-    from infer.estimate import rerank
-    from infer.refine import ImageScores, render_and_compare_loss
-
-    rng = np.random.default_rng(5)
-    gt = pascal3d.to_cam_from_obj(Viewpoint(1.0, 0.2, 0.0, 26.0, 25.0, 20.0, 375.0), K)
-    fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, [gt], K, (H, W), rng, 0.06, 0.0)
-    model = CategoryModel("car", mesh, vfeat, clutter, SMALL_GRID)
-    cache, _ = model.scorer(K, (H, W))
-    cfg = CoarseConfig(grid=SMALL_GRID, per_peak=3, rerank_candidates=12, min_rotation_gap_deg=40)
-    cands = propose_at(fmap, vfeat, clutter, cache, K, np.array([[25.0, 20.0], [10.0, 8.0]]), cfg)
-    assert len(cands) == 24 and [c.peak for c in cands] == [0] * 12 + [1] * 12
-    scores = ImageScores.compute(fmap, vfeat, clutter)
-    Kt = torch.as_tensor(K, dtype=fmap.dtype)
-    kept = rerank(cands, scores, model, Kt, cfg)
-    assert [p.peak for p in kept] == [0, 0, 0, 1, 1, 1]
-
-    def loss(p):
-        T = torch.as_tensor(p.cam_from_obj, dtype=fmap.dtype)[None]
-        vc = transform_points(T[:, :3, :3], T[:, :3, 3], torch.as_tensor(mesh.vertices).float())
-        return float(render_and_compare_loss(scores, vc, torch.as_tensor(mesh.faces), Kt)[0])
-
-    for peak in (0, 1):
-        group = [c for c in cands if c.peak == peak]
-        mine = [p for p in kept if p.peak == peak]
-        assert loss(mine[0]) == pytest.approx(min(loss(c) for c in group), abs=1e-6)
-        losses = [loss(p) for p in mine]
-        assert losses == sorted(losses)
-        for i, a in enumerate(mine):
-            for b in mine[i + 1 :]:
-                assert _angle(a, b) >= 40.0
-        # a candidate better than the last kept one was skipped only for being too close
-        kept_ids = {(p.rotation_index, p.distance_index) for p in mine}
-        for c in group:
-            if (c.rotation_index, c.distance_index) not in kept_ids and loss(c) < losses[-1]:
-                assert min(_angle(c, m) for m in mine if loss(m) <= loss(c)) < 40.0
-
-
 def _angle(a, b) -> float:
     Ra, Rb = a.cam_from_obj[:3, :3], b.cam_from_obj[:3, :3]
     return math.degrees(float(metrics.rotation_error(Ra, Rb)))
@@ -248,9 +196,9 @@ def test_box_initialisation_gives_per_peak_distinct_rotations(mesh, vfeat):
     rng = np.random.default_rng(2)
     gt = pascal3d.to_cam_from_obj(Viewpoint(1.0, 0.2, 0.0, 26.0, 25.0, 20.0, 375.0), K)
     fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, [gt], K, (H, W), rng, 0.06, 0.0)
-    model = CategoryModel("car", mesh, vfeat, clutter, SMALL_GRID)
-    cache, _ = model.scorer(K, (H, W))
-    cfg = CoarseConfig(grid=SMALL_GRID, per_peak=2, min_rotation_gap_deg=45)
+    model = CategoryModel("car", mesh, vfeat, clutter)
+    cache = model.cache(K, W, SMALL_GRID)
+    cfg = CoarseConfig(per_peak=2, min_rotation_gap_deg=45)
     props = propose_at(fmap, vfeat, clutter, cache, K, np.array([[25.0, 20.0]]), cfg)
     assert len(props) == 2 and props[0].score >= props[1].score
     assert _angle(props[0], props[1]) >= 45.0
@@ -277,7 +225,7 @@ def test_evidence_confidence_ranks_the_true_pose_above_an_oversized_one(mesh, vf
     vp = Viewpoint(2.2, 0.25, 0.05, 26.0, 28.0, 20.0, 375.0)
     gt = pascal3d.to_cam_from_obj(vp, K)
     fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, [gt], K, (H, W), rng, 0.06, 0.0)
-    model = CategoryModel("car", mesh, vfeat, clutter, SMALL_GRID)
+    model = CategoryModel("car", mesh, vfeat, clutter)
     scores = ImageScores.compute(fmap, vfeat, clutter)
     big = gt.copy()
     big[:3, 3] *= 0.6
@@ -301,26 +249,61 @@ def test_evidence_confidence_ranks_the_true_pose_above_an_oversized_one(mesh, vf
     assert abs(float(direct.sum()) - conf["true"]["evidence"]) < 1e-3 * abs(float(direct.sum()))
 
 
-def test_duplicates_kept_by_confidence_or_by_the_shared_pixels():
+def test_duplicates_kept_by_the_confidence_rule():
     """Two duplicates (mask IoU 0.67): A covers rows 0-5 with object score 1.0, B rows 0-8 with
-    0.8, clutter 0.2. B's evidence is larger (90 x 0.6 = 54 > 60 x 0.8 = 48) only for its size;
-    over the pixels both cover A scores higher (60 x 0.2 = 12 more), so the shared-pixel rule
-    keeps A. A third hypothesis elsewhere is kept by both rules."""
+    0.8, clutter 0.2. B's evidence is larger (90 x 0.6 = 54 > 60 x 0.8 = 48), so the evidence
+    rule keeps B; the paper's rule keeps the lower loss (A's here). A third hypothesis
+    elsewhere is kept by both; the trace names the duplicate dropped and the one kept."""
     from infer.estimate import _Hypothesis, _merge_duplicates
     from infer.refine import ImageScores
 
     n = 12
     scores = ImageScores(torch.zeros(1, n * n), torch.full((n * n,), 0.2), (n, n))
 
-    def hyp(rows, cols, value):
+    def hyp(rows, cols, value, loss, hid):
         s = torch.full((n, n), float("nan"))
         s[rows, cols] = value
-        return _Hypothesis(None, scores, torch.eye(4), 0.0, 0.0, s, ~torch.isnan(s) & (s > 0.2))
+        mask = ~torch.isnan(s) & (s > 0.2)
+        return _Hypothesis(None, scores, torch.eye(4), 0.0, loss, s, mask, hid=hid)
 
-    a = hyp(slice(0, 6), slice(0, 10), 1.0)
-    b = hyp(slice(0, 9), slice(0, 10), 0.8)
-    c = hyp(slice(10, 12), slice(0, 12), 0.9)
-    by_conf = _merge_duplicates([a, b, c], 0.5, "evidence")
-    assert [h is b for h in by_conf] == [True, False]
-    by_shared = _merge_duplicates([a, b, c], 0.5, "evidence", shared_pixels=True)
-    assert {id(h) for h in by_shared} == {id(a), id(c)}
+    a = hyp(slice(0, 6), slice(0, 10), 1.0, 0.1, 0)
+    b = hyp(slice(0, 9), slice(0, 10), 0.8, 0.2, 1)
+    c = hyp(slice(10, 12), slice(0, 12), 0.9, 0.3, 2)
+
+    def kept(*args):
+        return [h.hid for h in _merge_duplicates([a, b, c], *args)]
+
+    trace = Trace()
+    assert kept(0.5, "evidence", trace) == [1, 2]
+    assert [(e["event"], e["id"], e["reason"], e["by"]) for e in trace.events] == [
+        ("dropped", 0, "duplicate", 1)
+    ]
+    assert kept(0.5, "paper") == [0, 2]
+    assert kept(0.7, "evidence") == [1, 0, 2]  # IoU 0.67: not duplicates
+
+
+def test_a_trace_only_records(mesh, vfeat):
+    """The same estimates with a Trace as with the default (recording nothing), the final
+    events being those estimates; the config is read, never changed (the second round's
+    schedule is computed, not written into it)."""
+    rng = np.random.default_rng(7)
+    vps = [Viewpoint(0.9, 0.2, 0.0, 24.0, 20.0, 20.0, 375.0),
+           Viewpoint(4.0, 0.35, 0.1, 34.0, 35.0, 19.0, 375.0)]  # fmt: skip
+    gts = [pascal3d.to_cam_from_obj(vp, K) for vp in vps]
+    fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, gts, K, (H, W), rng, 0.06, 0.0)
+    model = CategoryModel("car", mesh, vfeat, clutter)
+    config = InferConfig(grid=SMALL_GRID, refine=RefineConfig(steps=60, milestones=(30,)),
+                         estimate=EstimateConfig(second_round_steps=10))  # fmt: skip
+    snapshot = repr(config)
+    plain = estimate(fmap, K, [model], config)
+    trace = Trace()
+    traced = estimate(fmap, K, [model], config, trace=trace)
+    assert repr(config) == snapshot
+    assert len(plain) == len(traced) >= 2
+    finals = [e for e in trace.events if e["event"] == "final"]
+    assert len(finals) == len(traced)
+    for a, b, f in zip(plain, traced, sorted(finals, key=lambda e: -e["confidence"]), strict=True):
+        np.testing.assert_array_equal(a.cam_from_obj, b.cam_from_obj)
+        assert a.score == b.score and f["confidence"] == round(b.score, 4)
+        np.testing.assert_allclose(np.asarray(f["pose"]), b.cam_from_obj, atol=1e-6)
+    assert {e["event"] for e in trace.events} >= {"proposed", "refined", "round2", "final"}

@@ -1,5 +1,7 @@
-"""`c2f infer` on bad input and the predictor's canvas: a 2-step checkpoint of the tiny preset
-(the pose quality does not matter here, only what the command does with what it is given)."""
+"""`c2f infer` on bad input (exit 2, before the model loads, nothing written) and on a failed
+run (exit 1), `c2f eval`'s exit codes, and the predictor's canvas: a 2-step checkpoint of the
+tiny preset (the pose quality does not matter here, only what the commands do with what they
+are given)."""
 
 from __future__ import annotations
 
@@ -15,7 +17,9 @@ import pytest
 
 from infer import predictions as preds
 from infer.cli import main
-from infer.predictor import InferConfig, Predictor
+from infer.config import ConfigError, InferConfig
+from infer.evaluate import main as eval_main
+from infer.predictor import Predictor
 from posecore import records
 from testing.toydata import write_toy_dataset
 from train.config import DataSource, load_config
@@ -122,20 +126,110 @@ def test_image_scale_canvas_and_intrinsics(setup):
     u_canvas = prep.scale * (u_img + 0.5) - 0.5 + np.array(prep.offset)
     u_feat = (prep.K_feat @ X)[:2] / X[2]
     np.testing.assert_allclose(u_feat, (u_canvas + 0.5) / 8 - 0.5, atol=1e-9)
-    with pytest.raises(ValueError, match="image_scale"):
+    with pytest.raises(ConfigError, match="image_scale: expected a number > 0.*got 0.0"):
         InferConfig(image_scale=0.0, cache_dir=None)
 
 
-def test_unknown_confidence_rule_is_a_clear_error(tmp_path):
-    from infer.cli import load_infer_config
+def _bad_argument(setup, tmp_path, capsys, *args, checkpoint=None):
+    """Run c2f infer with an existing --out file; (exit code, stderr), the file untouched."""
+    ckpt, data, conf = setup
+    out = tmp_path / "pred.json"
+    out.write_text("earlier predictions")
+    argv = ["--checkpoint", str(checkpoint or ckpt), "--input", str(data), "--out", str(out),
+            "--config", str(conf), "--quiet", *args]  # fmt: skip
+    rc = main(argv)
+    assert out.read_text() == "earlier predictions"
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    return rc, err
 
-    conf = tmp_path / "bad.yaml"
-    conf.write_text("estimate:\n  confidence: loudest\n")
-    with pytest.raises(ValueError, match="confidence.*loudest"):
-        load_infer_config(str(conf))
-    conf.write_text("estimate:\n  duplicates_by: size\n")
-    with pytest.raises(ValueError, match="duplicates_by.*'size'"):
-        load_infer_config(str(conf))
+
+def test_bad_input_exits_2_before_the_model_loads(setup, tmp_path, capsys):
+    """Every argument is checked first: with a missing checkpoint as well, the message is
+    about the bad argument, and the existing --out file is left as it was."""
+    missing = tmp_path / "nope.pt"
+    bad_conf = tmp_path / "nested.yaml"
+    bad_conf.write_text("estimate:\n  coarse:\n    max_peaks: 3\n")
+    images = tmp_path / "imgs"
+    images.mkdir()
+    cv2.imwrite(str(images / "a.png"), np.zeros((64, 64, 3), np.uint8))
+    (tmp_path / "dir.json").mkdir()
+    cases = [
+        (("--config", str(bad_conf)), ["nested.yaml", "estimate", "'coarse'"]),
+        (("--input", str(images), "--K", "300,300,32"), ["--K", "fx,fy,cx,cy", "300,300,32"]),
+        (("--input", str(images), "--K", "0,300,32,32"), ["--K", "fx, fy > 0"]),
+        (("--K", "300,300,32,32"), ["--K", "dataset"]),
+        (("--trace", str(tmp_path / "dir.json")), ["--trace", "dir.json", "directory"]),
+        (("--max-images", "0"), ["--max-images", "0"]),
+        (("--device", "gpu7"), ["--device", "gpu7"]),
+        (("--boxes", str(tmp_path / "boxes.json")), ["--boxes", "--init boxes"]),
+        (("--split", "nope"), ["nope", "split folder not found"]),
+        (("--input", str(tmp_path / "absent")), ["--input", "absent"]),
+    ]
+    for args, words in cases:
+        rc, err = _bad_argument(setup, tmp_path, capsys, *args, checkpoint=missing)
+        assert rc == 2, (args, err)
+        assert all(w in err for w in words), (args, err)
+        assert "nope.pt" not in err, (args, err)
+    # --out itself a directory
+    rc = main(["--checkpoint", str(missing), "--input", str(images), "--out",
+               str(tmp_path / "dir.json"), "--quiet"])  # fmt: skip
+    assert rc == 2 and "--out" in capsys.readouterr().err
+    # then the checkpoint, still before --out is touched
+    rc, err = _bad_argument(setup, tmp_path, capsys, checkpoint=missing)
+    assert rc == 2 and "nope.pt" in err
+
+
+def test_a_run_where_every_image_fails_exits_1_and_writes_nothing(setup, tmp_path, capsys):
+    folder = tmp_path / "broken"
+    folder.mkdir()
+    (folder / "a.png").write_bytes(b"\x89PNG\r\n\x1a\n not really a png")
+    (folder / "b.jpg").write_bytes(b"neither")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rc, out = _run(setup, tmp_path, "--input", str(folder))
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "none of the 2 images" in err and "nothing written" in err
+    assert not out.exists()
+
+
+def test_eval_exit_codes(setup, tmp_path, capsys):
+    """c2f eval: 0 with a table; 2 for a bad predictions file, --out or threshold (nothing
+    written); 1 when the predictions hold no labelled image of the dataset."""
+    _, data, _ = setup
+    rc, pred = _run(setup, tmp_path, "--input", str(data), "--max-images", "1")
+    assert rc == 0
+    capsys.readouterr()
+    out = tmp_path / "m.json"
+    assert eval_main(["--pred", str(pred), "--gt", str(data), "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["overall"]["n"] >= 1
+    out.write_text("earlier metrics")
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"schema_version": 99, "images": []}')
+    for args, words in [
+        (["--pred", str(bad)], ["bad.json", "schema_version"]),
+        (["--pred", str(tmp_path / "none.json")], ["none.json", "not found"]),
+        (["--pred", str(pred), "--rot-threshold", "30"], ["--rot-threshold", "30"]),
+        (["--pred", str(pred), "--gt", str(tmp_path / "nods")], ["nods", "dataset.json"]),
+        (["--pred", str(pred), "--split", "nope"], ["nope", "split folder not found"]),
+    ]:
+        argv = ["--gt", str(data), "--out", str(out), *args]
+        assert eval_main(argv) == 2, args
+        err = capsys.readouterr().err
+        assert all(w in err for w in words) and len(err.strip().splitlines()) == 1, (args, err)
+        assert out.read_text() == "earlier metrics"
+    # --out whose .md beside is a directory: refused before anything is written
+    out.with_suffix(".md").unlink()
+    out.with_suffix(".md").mkdir()
+    assert eval_main(["--pred", str(pred), "--gt", str(data), "--out", str(out)]) == 2
+    assert "m.md" in capsys.readouterr().err and out.read_text() == "earlier metrics"
+    # predictions of images the dataset does not have: nothing to score, a failed run
+    images, ckpt, cats = preds.read(pred)
+    other = [preds.ImagePrediction(images[0].split, 999, 0, "", 0.0, [])]
+    preds.write(tmp_path / "other.json", other, ckpt, cats)
+    assert eval_main(["--pred", str(tmp_path / "other.json"), "--gt", str(data)]) == 1
+    assert "nothing to score" in capsys.readouterr().err
 
 
 def test_trace_records_every_hypothesis_and_eval_reads_it(setup, tmp_path, capsys):
@@ -143,7 +237,6 @@ def test_trace_records_every_hypothesis_and_eval_reads_it(setup, tmp_path, capsy
     either dropped (with a reason) or final; final events are the predictions; c2f eval
     --trace counts every target once, in exactly one 'lost' stage."""
     from infer import trace as trace_module
-    from infer.evaluate import main as eval_main
 
     _, data, _ = setup
     tpath = tmp_path / "trace.json"
@@ -173,5 +266,5 @@ def test_trace_records_every_hypothesis_and_eval_reads_it(setup, tmp_path, capsy
     assert sum(res["trace"]["overall"]["lost"].values()) == res["overall"]["n"]
     (tmp_path / "bad.json").write_text('{"schema": "other"}')
     assert eval_main(["--pred", str(out), "--gt", str(data), "--trace",
-                      str(tmp_path / "bad.json")]) == 1  # fmt: skip
+                      str(tmp_path / "bad.json")]) == 2  # fmt: skip
     assert "bad.json" in capsys.readouterr().err

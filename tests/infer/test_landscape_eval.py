@@ -96,8 +96,32 @@ def test_eval_bad_predictions_file(tmp_path, capsys):
     _dataset(tmp_path / "ds")
     bad = tmp_path / "bad.json"
     bad.write_text('{"schema_version": 99, "images": []}')
-    assert eval_main(["--pred", str(bad), "--gt", str(tmp_path / "ds")]) == 1
+    assert eval_main(["--pred", str(bad), "--gt", str(tmp_path / "ds")]) == 2
     assert "schema_version" in capsys.readouterr().err
+
+
+def test_landscape_bad_arguments_exit_2_before_the_model_loads(tmp_path, capsys):
+    """Each bad argument is named (the checkpoint, missing too, is not reached) and an
+    existing --out is left as it was."""
+    from infer.landscape import viz_main
+
+    _dataset(tmp_path / "ds")
+    out = tmp_path / "l.png"
+    out.write_bytes(b"earlier plot")
+    base = ["landscape", "--checkpoint", str(tmp_path / "nope.pt"), "--input",
+            str(tmp_path / "ds"), "--out", str(out)]  # fmt: skip
+    for args, words in [
+        (["--im", "3"], ["--im", "no image 3"]),
+        (["--scene", "9"], ["--scene", "test/9"]),
+        (["--gt-id", "1"], ["--gt-id", "1 objects"]),
+        (["--split", "val"], ["--scene", "val/0"]),
+    ]:
+        assert viz_main(base + args) == 2, args
+        err = capsys.readouterr().err
+        assert all(w in err for w in words) and "nope.pt" not in err, (args, err)
+        assert out.read_bytes() == b"earlier plot"
+    assert viz_main([*base[:-1], str(tmp_path / "l.txt")]) == 2
+    assert "--out" in capsys.readouterr().err
 
 
 def test_eval_a_prediction_far_from_every_target_uses_none_up(tmp_path):

@@ -3,7 +3,8 @@
 import numpy as np
 import torch
 
-from infer.refine import ImageScores, RefineConfig, refine, render_and_compare_loss
+from infer.config import RefineConfig
+from infer.refine import ImageScores, refine, render_and_compare_loss
 from posecore import metrics, se3
 from posecore.cuboid import make_cuboid
 from posecore.diff import rasterize, render_features, transform_points
@@ -61,3 +62,24 @@ def test_refine_recovers_pose_batched_and_with_occluder(rng):
         dist = np.abs(np.linalg.norm(est[:, :3, 3], axis=1) / np.linalg.norm(gt[:3, 3]) - 1)
         assert np.all(rot < 5.0), (occlude, rot)
         assert np.all(dist < 0.02), (occlude, dist)
+
+
+def test_steps_and_milestones_of_one_call_leave_the_config_alone(rng):
+    """refine(config, steps=n, milestones=m) is the run of a config with those values (the
+    estimator's second round), and the config it was given still holds its own."""
+    mesh, vfeat, K, gt = setup(rng)
+    fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, gt, K, (40, 56), rng, 0.06, 0.0)
+    init = gt.copy()
+    init[:3, :3] = se3.axis_angle_to_matrix(np.radians([8.0, 0, 0])) @ gt[:3, :3]
+    scores = ImageScores.compute(fmap, vfeat, clutter)
+    verts, faces = torch.tensor(mesh.vertices).float(), torch.tensor(mesh.faces)
+    args = (scores, verts, faces, torch.tensor(K).float(), torch.tensor(init[None]).float())
+    cfg = RefineConfig(steps=30, milestones=(10, 20), patience=1000)
+    called = refine(*args, cfg, steps=12, milestones=())
+    assert cfg.steps == 30 and cfg.milestones == (10, 20)
+    direct = refine(*args, RefineConfig(steps=12, milestones=(), patience=1000))
+    assert called.steps == direct.steps == 12
+    assert called.history == direct.history
+    torch.testing.assert_close(called.cam_from_obj, direct.cam_from_obj, rtol=0, atol=0)
+    own = refine(*args, cfg)  # the config's schedule: lr x 0.2 after step 10
+    assert own.history[:10] == called.history[:10] and own.history[11] != called.history[11]
