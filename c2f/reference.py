@@ -62,6 +62,8 @@ def _default_text(value: Any) -> str:
         return ""
     if value is None:
         return "null"
+    if value == "":
+        return '""'
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, tuple):

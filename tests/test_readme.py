@@ -29,7 +29,8 @@ def _help_flags(command: str, capsys) -> set[str]:
     except SystemExit:
         pass
     text = capsys.readouterr().out
-    return set(FLAG.findall(text)) - {"--help"}
+    placeholder = re.compile(r"--[A-Z_]+\.[A-Z_]+")  # e.g. "--SECTION.FIELD" in a help text
+    return {f for f in FLAG.findall(text) if not placeholder.fullmatch(f)} - {"--help"}
 
 
 def _readme_flags() -> dict[str, set[str]]:

@@ -1,4 +1,4 @@
-"""The training loop (shared/design/METHOD.md section 3), one function read top to bottom.
+"""The training loop (docs/method.md section 3), one function read top to bottom.
 
     setup (process group, seed, data index, neural meshes, network, optimiser)
     resume (model, memory, optimiser, scaler, step) when asked
