@@ -15,12 +15,17 @@ skipped when a re-run finds it finished (DIR/stages.json):
 
 The numbers in the report come from this run. --closed-loop runs the renderer + refinement
 closed loop instead (no training).
+
+Exit codes (docs/design.md, "Command line"): 0 done; 2 bad input (a bad option, an --out that
+is a file, a malformed DIR/stages.json: one line on stderr, nothing written); 1 a failed run
+(a stage's command failed: its own message is above, the stage is named on the last line).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -36,12 +41,57 @@ def _c2f(*args: str) -> list[str]:
     return [sys.executable, "-m", "c2f", *args]
 
 
+class DemoInputError(ValueError):
+    """Bad input of `c2f demo`; the message names the option or file."""
+
+
+class StageError(RuntimeError):
+    """A stage's command exited non-zero (it printed its own error)."""
+
+    def __init__(self, stage: str, cmd: list[str]):
+        shown = " ".join(cmd[2:]) if cmd[:3] == _c2f() else " ".join(cmd)
+        super().__init__(f"stage {stage}: `{shown}` failed (its error is above)")
+
+
+def read_stages(path: Path) -> dict:
+    """DIR/stages.json ({} when absent); DemoInputError naming the file when malformed."""
+    if not path.is_file():
+        return {}
+    try:
+        done = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DemoInputError(f"{path}: not a readable stage record ({exc})") from None
+    if not isinstance(done, dict) or not all(
+        isinstance(v, dict) and isinstance(v.get("seconds"), int | float) for v in done.values()
+    ):
+        raise DemoInputError(
+            f"{path}: expected {{stage: {{seconds, plan}}}}; remove it to run every stage again"
+        )
+    return done
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """DemoInputError naming the first bad option of `c2f demo`."""
+    if not (math.isfinite(args.minutes) and args.minutes > 0):
+        raise DemoInputError(f"--minutes: expected a number > 0, got {args.minutes}")
+    if args.workers < 1:
+        raise DemoInputError(f"--workers: expected an integer >= 1, got {args.workers}")
+    names = [c.strip() for c in args.categories.split(",")]
+    if not all(names):
+        raise DemoInputError(
+            f"--categories: expected comma-separated names (e.g. car), got {args.categories!r}"
+        )
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise DemoInputError(f"--out: expected a folder, got the file {out}")
+
+
 class Stages:
     """The record of finished stages (DIR/stages.json): name -> {seconds, ...}."""
 
     def __init__(self, out: Path):
         self.path = out / "stages.json"
-        self.done = json.loads(self.path.read_text()) if self.path.is_file() else {}
+        self.done = read_stages(self.path)
 
     def run(self, name: str, commands: list[list[str]], plan: dict) -> None:
         if self.done.get(name, {}).get("plan") == plan:
@@ -50,7 +100,8 @@ class Stages:
         print(f"[demo] {name}: running", flush=True)
         t0 = time.perf_counter()
         for cmd in commands:
-            subprocess.run(cmd, check=True, cwd=ROOT)
+            if subprocess.run(cmd, cwd=ROOT).returncode != 0:
+                raise StageError(name, cmd)
         self.done[name] = {"seconds": time.perf_counter() - t0, "plan": plan}
         tmp = self.path.with_suffix(".tmp")
         tmp.write_text(json.dumps(self.done, indent=2))
@@ -78,6 +129,7 @@ def plan_for(minutes: float, tiny: bool) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Entry point of `c2f demo`; returns the exit code (0 done, 2 bad input, 1 failed)."""
     ap = argparse.ArgumentParser(prog="c2f demo", description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/demo")
     ap.add_argument("--minutes", type=float, default=30.0, help="time budget (default 30)")
@@ -85,16 +137,33 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--tiny", action="store_true", help="seconds-sized run (tests)")
     ap.add_argument("--closed-loop", action="store_true", help="renderer closed loop only")
-    args = ap.parse_args(argv)
+    try:
+        args = ap.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2), printed by argparse
+        return int(exc.code or 0)
+    try:
+        check_args(args)
+        stages = Stages(Path(args.out).resolve())
+    except DemoInputError as exc:
+        print(f"c2f demo: error: {exc}", file=sys.stderr)
+        return 2
     if args.closed_loop:
         import importlib
 
         return importlib.import_module("infer.closed_loop").main(["--out", args.out])
+    try:
+        _run(args, stages)
+    except StageError as exc:
+        print(f"c2f demo: failed: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _run(args: argparse.Namespace, stages: Stages) -> None:
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     plan = plan_for(args.minutes, args.tiny)
     plan["categories"] = args.categories
-    stages = Stages(out)
     t_start = time.perf_counter()
     common = [
         "--categories", args.categories, "--resolution", plan["resolution"],
@@ -130,7 +199,6 @@ def main(argv: list[str] | None = None) -> int:
     _overlays(ckpt, test_data, viz, plan)
     write_report(out, metrics, stages, viz, time.perf_counter() - t_start)
     print(f"[demo] report: {out / 'report.md'}")
-    return 0
 
 
 def _overlays(ckpt: Path, test_data: Path, viz: Path, plan: dict) -> None:
@@ -138,11 +206,12 @@ def _overlays(ckpt: Path, test_data: Path, viz: Path, plan: dict) -> None:
     if viz.is_dir() and any(viz.iterdir()):
         return
     for lv in LEVELS:
-        subprocess.run(_c2f("infer", "--checkpoint", str(ckpt), "--input", str(test_data),
-                            "--split", f"test_L{lv}", "--out", str(viz / f"L{lv}.json"),
-                            "--viz", str(viz), "--max-images", str(plan["viz"]),
-                            "--config", plan["infer_config"], "--quiet"),
-                       check=True, cwd=ROOT)  # fmt: skip
+        cmd = _c2f("infer", "--checkpoint", str(ckpt), "--input", str(test_data),
+                   "--split", f"test_L{lv}", "--out", str(viz / f"L{lv}.json"),
+                   "--viz", str(viz), "--max-images", str(plan["viz"]),
+                   "--config", plan["infer_config"], "--quiet")  # fmt: skip
+        if subprocess.run(cmd, cwd=ROOT).returncode != 0:
+            raise StageError("overlays", cmd)
 
 
 def write_report(out: Path, metrics_path: Path, stages: Stages, viz: Path, wall: float) -> None:

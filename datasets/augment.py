@@ -1,5 +1,5 @@
 """`c2f augment`: scale augmentation with texture padding (paper: scale-invariant features;
-shared/design/METHOD.md section 3).
+docs/method.md section 3).
 
 For each labelled target object of each image, K object-centred copies are written (default
 14): copy k puts the object at a target distance drawn uniformly in the k-th of K equal bins
@@ -421,7 +421,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`c2f augment ...`; returns the exit code (2: bad input, 1: scenes skipped, 0: done)."""
+    """`c2f augment ...`; returns the exit code (docs/design.md, "Command line"): 2 bad input
+    (one line on stderr, nothing written), 1 a failed run (scenes skipped, a write failed),
+    0 done."""
     parser = _parser()
     try:
         args = parser.parse_args(argv)
@@ -447,7 +449,10 @@ def main(argv: list[str] | None = None) -> int:
             raise InputError(f"--textures: {exc}") from None
         summary = run(args.src, args.out, cfg, textures, args.overwrite, progress=not args.quiet)
     except InputError as exc:
-        print(f"c2f augment: error: {exc}", file=sys.stderr)
+        print(f"c2f augment: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
+    except OSError as exc:  # e.g. --out not writable, a full disk: a failed run
+        print(f"c2f augment: failed: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
     print(summary.format())
     return 1 if summary.failed_scenes else 0

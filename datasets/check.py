@@ -1,4 +1,4 @@
-"""`c2f check DIR`: validate a dataset (shared/design/ARCHITECTURE.md, "The dataset format").
+"""`c2f check DIR`: validate a dataset (docs/design.md, "The dataset format").
 
 What is checked, per file (each problem is a `Defect` naming the file, relative to DIR):
 
@@ -22,7 +22,10 @@ What is checked, per file (each problem is a `Defect` naming the file, relative 
   PASCAL3D+ with its few aligned CAD shapes per category) — or, without a model file, from
   the category cuboid, which must cover >= 90% (70%) of the mask. The figures are reported.
 
-Exit 0 with a one-line OK summary, 1 with a report listing every defect.
+Exit codes (docs/design.md, "Command line"): 0 with a one-line OK summary; 1 with a report
+listing every defect (a dataset that was read, and failed the check); 2 for bad input, with
+one line on stderr: DIR is not a folder, or holds neither dataset.json nor any
+<split>/<scene_id>/ folder (not a dataset at all), or a bad option.
 """
 
 from __future__ import annotations
@@ -615,12 +618,27 @@ def check_dataset(root: str | Path, **kwargs: Any) -> list[Defect]:
     return run_check(root, **kwargs).defects
 
 
+def _not_a_dataset(root: Path) -> str | None:
+    """Why `root` is no dataset at all (bad input, not a defect), or None."""
+    if not root.exists():
+        return f"{root}: dataset folder not found"
+    if not root.is_dir():
+        return f"{root}: expected a dataset folder, got a file"
+    if (root / "dataset.json").exists():
+        return None
+    for split in root.iterdir():
+        if split.is_dir() and any(p.is_dir() and p.name.isdigit() for p in split.iterdir()):
+            return None  # scenes without dataset.json: a dataset with a defect
+    return f"{root}: not a dataset (no dataset.json and no <split>/<scene_id>/ folders)"
+
+
 def main(argv: list[str] | None = None) -> int:
-    """`c2f check DIR`: exit 0 with an OK summary, 1 with a defect report."""
+    """`c2f check DIR`: exit 0 with an OK summary, 1 with a defect report, 2 on bad input."""
     parser = argparse.ArgumentParser(
         prog="c2f check",
         description="Validate a dataset: files, JSON, poses, masks, ratios, and that the "
-        "labels project onto the masks. Exit 1 with a report on any defect.",
+        "labels project onto the masks. Exit 1 with a report on any defect, 2 when DIR is "
+        "not a dataset.",
     )
     parser.add_argument("dir", type=Path, help="the dataset folder (holds dataset.json)")
     parser.add_argument(
@@ -632,10 +650,19 @@ def main(argv: list[str] | None = None) -> int:
         "--min-iou",
         type=float,
         default=None,
-        help=f"model projection IoU threshold (default {MIN_IOU}, {MIN_IOU_APPROXIMATE} for "
-        "datasets with approximate CAD models such as PASCAL3D+)",
+        help=f"model projection IoU threshold in (0, 1] (default {MIN_IOU}, "
+        f"{MIN_IOU_APPROXIMATE} for datasets with approximate CAD models such as PASCAL3D+)",
     )
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2), printed by argparse
+        return int(exc.code or 0)
+    problem = _not_a_dataset(args.dir)
+    if problem is None and args.min_iou is not None and not 0.0 < args.min_iou <= 1.0:
+        problem = f"--min-iou: expected a number in (0, 1], got {args.min_iou}"
+    if problem is not None:
+        print(f"c2f check: error: {problem}", file=sys.stderr)
+        return 2
     report = run_check(
         args.dir, project=not args.no_projection, min_iou=args.min_iou, show_progress=True
     )

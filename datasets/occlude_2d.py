@@ -1,5 +1,5 @@
 """`c2f occlude --level 1|2|3`: a 2D occlusion stress set on any dataset, by the Occluded
-PASCAL3D+ protocol (shared/design/METHOD.md section 8).
+PASCAL3D+ protocol (docs/method.md section 8).
 
 Occluder cut-outs are pasted onto every image so that each target object's occlusion ratio
 lands in the level's bin and the background share in the level's background bin:
@@ -9,7 +9,7 @@ lands in the level's bin and the background share in the level's background bin:
     2       [0.4, 0.6)                  [0.2, 0.4)
     3       [0.6, 0.8)                  [0.4, 0.6)
 
-* occ_ratio is the dataset format's (ARCHITECTURE.md): (full silhouette inside the image -
+* occ_ratio is the dataset format's (docs/design.md): (full silhouette inside the image -
   visible) / full silhouette inside the image, after pasting; occlusion already present in the
   source counts too.
 * bg_occ_ratio (Occluded PASCAL3D+'s background occlusion): the share of the background area
@@ -861,7 +861,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`c2f occlude ...`; returns the exit code (2: bad input, 1: scenes skipped, 0: done)."""
+    """`c2f occlude ...`; returns the exit code (docs/design.md, "Command line"): 2 bad input
+    (one line on stderr, nothing written), 1 a failed run (scenes skipped, a write failed),
+    0 done."""
     parser = _parser()
     try:
         args = parser.parse_args(argv)
@@ -873,7 +875,10 @@ def main(argv: list[str] | None = None) -> int:
             args.src, args.out, cfg, args.occluders, args.overwrite, progress=not args.quiet
         )
     except InputError as exc:
-        print(f"c2f occlude: error: {exc}", file=sys.stderr)
+        print(f"c2f occlude: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
+    except OSError as exc:  # e.g. --out not writable, a full disk: a failed run
+        print(f"c2f occlude: failed: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
     print(summary.format())
     return 1 if summary.failed_scenes else 0

@@ -4,10 +4,11 @@
 - `testing.features`: synthetic feature maps rendered from smooth vertex features at known poses.
 - `testing.toydata`: a tiny rendered dataset in the dataset format (no Blender).
 - `testing.box_dataset`: box datasets at known poses for the augment / occlude tests.
+- `testing.presets`: the repository's presets (the tiny training preset on a dataset).
 - `testing.source_datasets`: PASCAL3D+, ObjectNet3D, Occluded PASCAL3D+ and BOP folders in their
   authors' layouts, for the importer tests.
 
-Imports posecore only (plus numpy, torch, scipy, opencv, trimesh).
+Imports posecore (and train.config, in testing.presets) plus numpy, torch, scipy, opencv, trimesh.
 """
 
-__all__ = ["box_dataset", "features", "source_datasets", "toydata"]
+__all__ = ["box_dataset", "features", "presets", "source_datasets", "toydata"]

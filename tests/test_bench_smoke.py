@@ -1,7 +1,10 @@
-"""Every bench script runs in its smoke mode and prints one JSON line (figures come from full
-runs, see the README)."""
+"""Every bench script runs in its smoke mode and prints exactly one JSON line with the figures
+bench/run_all.py tabulates: each expected key, of its type (figures come from full runs, see
+the README). Marked slow: each script takes 10 s to a minute on 2 CPU cores."""
 
 import json
+import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -10,6 +13,12 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
+#: a JSON number: int or float, finite, not a bool
+NUM = "number"
+#: positive JSON number
+POS = "positive number"
+DATE = re.compile(r"\d{4}-\d{2}-\d{2}")
+
 
 def _run(script: str) -> dict:
     res = subprocess.run([sys.executable, f"bench/{script}", "--smoke"], cwd=ROOT,
@@ -17,25 +26,118 @@ def _run(script: str) -> dict:
     assert res.returncode == 0, res.stderr[-3000:]
     lines = [ln for ln in res.stdout.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("{"), res.stdout[-2000:]
-    return json.loads(lines[0])
+    out = json.loads(lines[0])
+    assert isinstance(out, dict)
+    return out
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _check(out: dict, schema: dict, where: str = "") -> None:
+    """Each key of `schema` is in `out` with a value of its kind: NUM, POS, int, str, DATE,
+    None | str ("str?"), ("ints", n) a list of n ints, a dict (a nested schema), or
+    ("map", kind) a mapping of strings to that kind."""
+    for key, kind in schema.items():
+        name = f"{where}{key}"
+        assert key in out, f"{name}: missing in {sorted(out)}"
+        v = out[key]
+        if kind == NUM:
+            assert _is_number(v), (name, v)
+        elif kind == POS:
+            assert _is_number(v) and v > 0, (name, v)
+        elif kind is int:
+            assert isinstance(v, int) and not isinstance(v, bool), (name, v)
+        elif kind is str:
+            assert isinstance(v, str) and v, (name, v)
+        elif kind is DATE:
+            assert isinstance(v, str) and DATE.fullmatch(v), (name, v)
+        elif kind == "str?":
+            assert v is None or isinstance(v, str), (name, v)
+        elif isinstance(kind, dict):
+            assert isinstance(v, dict), (name, v)
+            _check(v, kind, f"{name}.")
+        elif kind[0] == "ints":
+            assert isinstance(v, list) and len(v) == kind[1], (name, v)
+            assert all(isinstance(x, int) and not isinstance(x, bool) for x in v), (name, v)
+        elif kind[0] == "map":
+            assert isinstance(v, dict) and v, (name, v)
+            _check(v, dict.fromkeys(v, kind[1]), f"{name}.")
+        else:
+            raise AssertionError(f"{name}: unknown kind {kind!r}")
+
+
+def test_check_rejects_what_it_should():
+    """The checker itself: a missing key, a string for a number, a bool for an int fail."""
+    schema = {"a": POS, "b": int, "c": {"d": str}}
+    _check({"a": 1.5, "b": 2, "c": {"d": "x"}}, schema)
+    for bad in ({"b": 2, "c": {"d": "x"}}, {"a": "1.5", "b": 2, "c": {"d": "x"}},
+                {"a": 1.5, "b": True, "c": {"d": "x"}}, {"a": 1.5, "b": 2, "c": {"d": 3}},
+                {"a": 0.0, "b": 2, "c": {"d": "x"}}):  # fmt: skip
+        with pytest.raises(AssertionError):
+            _check(bad, schema)
+
+
+@pytest.mark.slow
 def test_rasterizer_bench_smoke():
     out = _run("rasterizer.py")
-    assert out["fast_ms_per_pose_b8_40x56"] > 0 and out["speedup_vs_reference"] > 1
+    _check(out, {"bench": str, "device": str, "torch_threads": int, "machine": str,
+                 "date": DATE, "vertices": int, "faces": int,
+                 "fast_ms_per_pose_b8_40x56": POS, "reference_ms_per_pose_40x56": POS,
+                 "speedup_vs_reference": POS, "fast_ms_per_pose_b1_40x56": POS,
+                 "fast_ms_per_pose_b8_80x112": POS})  # fmt: skip
+    assert out["bench"] == "rasterizer" and out["vertices"] > 0 and out["faces"] > 0
+    ratio = out["reference_ms_per_pose_40x56"] / out["fast_ms_per_pose_b8_40x56"]
+    assert out["speedup_vs_reference"] == pytest.approx(ratio)
+    assert out["speedup_vs_reference"] > 1  # the fast rasterizer is the point of the module
 
 
+@pytest.mark.slow
 def test_infer_speed_bench_smoke():
     out = _run("infer_speed.py")
-    assert out["coarse_s"] > 0 and out["fine_batched_s_per_object_3obj"] > 0
+    per_object = {f"fine_{how}_s_per_object_{n}obj": POS
+                  for how in ("batched", "one_by_one") for n in (1, 3)}  # fmt: skip
+    _check(out, {"bench": str, "machine": str, "cpus": int, "torch_threads": int,
+                 "date": DATE, "features_s": POS, "coarse_cache_build_s": POS, "coarse_s": POS,
+                 "coarse_grid": ("ints", 6), **per_object, "fine_steps": int,
+                 "pipeline_s_per_object_3obj": POS})  # fmt: skip
+    assert out["bench"] == "infer_speed" and all(g > 0 for g in out["coarse_grid"])
+    whole = (out["features_s"] + out["coarse_s"]) / 3 + out["fine_batched_s_per_object_3obj"]
+    assert out["pipeline_s_per_object_3obj"] == pytest.approx(whole)
 
 
+@pytest.mark.slow
 def test_train_speed_bench_smoke():
-    assert "cpu" in json.dumps(_run("train_speed.py"))
+    out = _run("train_speed.py")
+    _check(out, {
+        "bench": str,
+        "machine": {"cpu_count": int, "torch_threads": int, "device": str, "gpu": "str?",
+                    "python": str, "torch": str},
+        "tiny_yaml": {"images_per_s": POS, "s_per_step": POS, "batch_size": int,
+                      "accumulate": int, "image_size": ("ints", 2), "backbone": str,
+                      "workers": int, "steps_timed": int, "wall_s": POS},
+    })  # fmt: skip
+    assert out["bench"] == "train_speed" and out["machine"]["device"] == "cpu"
+    tiny = out["tiny_yaml"]
+    assert tiny["steps_timed"] == 3  # --smoke: 3 timed steps after 1 warm-up step
+    images = tiny["batch_size"] * tiny["accumulate"]
+    assert tiny["images_per_s"] == pytest.approx(images / tiny["s_per_step"], rel=2e-3)
 
 
+@pytest.mark.slow
 @pytest.mark.bpy
 def test_synth_throughput_bench_smoke():
     out = _run("synth_throughput.py")
-    assert out["scenes_per_min"] > 0 and out["full_over_bare"] > 0
+    _check(out, {"bench": str, "machine": str, "cpus": int, "date": DATE,
+                 "resolution": ("ints", 2), "samples": int, "targets": int, "workers": int,
+                 "scenes": int, "scenes_per_min": POS, "dropped": int, "full_wall_s": POS,
+                 "bare_wall_s": POS, "full_over_bare": POS, "worker_total_over_rgb": POS,
+                 "label_s_per_scene": NUM, "label_passes_per_scene": NUM,
+                 "stage_s_per_scene": ("map", NUM), "rss_mb_first": POS, "rss_mb_last": POS,
+                 "rss_growth": NUM, "memory_scenes": int})  # fmt: skip
+    assert out["bench"] == "synth_throughput" and out["resolution"] == [160, 120]
+    assert 0 <= out["dropped"] <= out["scenes"]
+    assert out["full_over_bare"] == pytest.approx(out["full_wall_s"] / out["bare_wall_s"])
     assert out["worker_total_over_rgb"] >= 1.0  # the RGB stage is a part of the total
+    assert {"total", "rgb"} <= set(out["stage_s_per_scene"])

@@ -1,7 +1,9 @@
-"""`c2f demo --tiny` runs the whole pipeline end to end and writes a report whose numbers parse
-(Blender, training, inference, evaluation: marked bpy, run in CI)."""
+"""`c2f demo --tiny` runs the whole pipeline end to end and writes a report whose numbers are
+this run's (Blender, training, inference, evaluation: marked bpy, run in CI); bad options
+exit 2 and a failed stage exits 1 (fast, no bpy)."""
 
 import json
+import math
 import re
 import subprocess
 import sys
@@ -9,9 +11,28 @@ from pathlib import Path
 
 import pytest
 
+from c2f import demo
+from posecore import records
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _targets_per_level(test_data: Path) -> tuple[set, dict[int, int]]:
+    """Every test image (split, scene_id, im_id) and the labelled targets of each level."""
+    images, targets = set(), {lv: 0 for lv in demo.LEVELS}
+    for lv in demo.LEVELS:
+        for scene in records.list_scenes(test_data, f"test_L{lv}"):
+            for frame in records.read_scene_labels(scene):
+                images.add((f"test_L{lv}", int(scene.name), frame.im_id))
+                for obj in frame.objects:
+                    c = obj.c2f
+                    if c is not None and c.role == "target" and obj.cam_from_obj is not None:
+                        assert c.level == lv  # each test split holds one occlusion level
+                        targets[lv] += 1
+    return images, targets
+
+
+@pytest.mark.slow
 @pytest.mark.bpy
 def test_tiny_demo_end_to_end(tmp_path):
     out = tmp_path / "demo"
@@ -20,16 +41,84 @@ def test_tiny_demo_end_to_end(tmp_path):
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-4000:]
     report = (out / "report.md").read_text()
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["overall"]["n"] > 0
-    assert set(metrics["per_level"]) == {"0", "1", "2", "3"}
-    # the table rows parse as numbers or '-'
-    rows = [r for r in report.splitlines() if r.startswith("| L")]
-    assert len(rows) == 4
-    for r in rows:
-        cells = [c.strip() for c in r.strip("|").split("|")[1:]]
-        assert all(c == "-" or re.fullmatch(r"-?\d+(\.\d+)?", c) for c in cells), r
+    predictions = json.loads((out / "predictions.json").read_text())
+
+    # No accuracy floor: measured on 2 CPU cores (2026-12), the tiny run's 4 training steps
+    # give a model under which inference keeps no object at all in any of the 8 test images
+    # ("8 images, 0 objects"), so acc_pi6 = acc_pi18 = 0.0 and the median rotation error is
+    # 180 deg at every level: any floor above chance would fail. What holds on every run:
+    # inference answered for every test image, and evaluation scored every labelled target
+    # of every level (a missed object counts as an error, not as absent).
+    images, targets = _targets_per_level(out / "data_test")
+    assert len(images) == 4 * 2 and all(n > 0 for n in targets.values()), targets
+    answered = {(im["split"], im["scene_id"], im["im_id"]) for im in predictions["images"]}
+    assert answered == images
+    assert set(metrics["per_level"]) == {str(lv) for lv in demo.LEVELS}
+    for lv, n in targets.items():
+        m = metrics["per_level"][str(lv)]
+        assert m["n"] == n, (lv, m)
+        assert 0.0 <= m["acc_pi18"] <= m["acc_pi6"] <= 1.0, (lv, m)  # pi/18 is stricter
+        assert 0.0 <= m["median_rot_err_deg"] <= 180.0, (lv, m)
+    assert metrics["overall"]["n"] == sum(targets.values())
+
+    # The report's table is this run's metrics.json, row by row.
+    rows = {r.split("|")[1].strip(): r for r in report.splitlines() if r.startswith("| L")}
+    assert set(rows) == {f"L{lv}" for lv in demo.LEVELS}
+    for lv in demo.LEVELS:
+        cells = [c.strip() for c in rows[f"L{lv}"].strip("|").split("|")[1:]]
+        assert all(c == "-" or re.fullmatch(r"-?\d+(\.\d+)?", c) for c in cells), rows[f"L{lv}"]
+        m = metrics["per_level"][str(lv)]
+        assert int(cells[0]) == m["n"]
+        assert math.isclose(float(cells[1]), m["acc_pi6"], abs_tol=5e-4)
     stages = json.loads((out / "stages.json").read_text())
     assert set(stages) >= {"synth-train", "synth-test", "train", "infer", "eval"}
     # a re-run reuses every stage
     res2 = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert res2.returncode == 0 and res2.stdout.count("reused") >= 5
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--minutes", "0"], "--minutes: expected a number > 0, got 0.0"),
+        (["--minutes", "nan"], "--minutes: expected a number > 0, got nan"),
+        (["--workers", "0"], "--workers: expected an integer >= 1, got 0"),
+        (["--categories", "car,"], "--categories: expected comma-separated names"),
+    ],
+)
+def test_bad_options_exit_2_with_one_line(argv, message, tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert demo.main(["--out", str(out), *argv]) == 2
+    cap = capsys.readouterr()
+    assert cap.err.startswith(f"c2f demo: error: {message}") and cap.err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_bad_out_and_stage_record_exit_2(tmp_path, capsys):
+    (tmp_path / "file").write_text("")
+    assert demo.main(["--out", str(tmp_path / "file"), "--tiny"]) == 2
+    assert "--out: expected a folder, got the file" in capsys.readouterr().err
+    out = tmp_path / "demo"
+    out.mkdir()
+    (out / "stages.json").write_text("{not json")
+    assert demo.main(["--out", str(out), "--tiny"]) == 2
+    err = capsys.readouterr().err
+    assert f"{out / 'stages.json'}: not a readable stage record" in err
+    (out / "stages.json").write_text('{"train": 3}')
+    assert demo.main(["--out", str(out), "--tiny"]) == 2
+    assert "expected {stage: {seconds, plan}}" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["stages.json"]  # nothing else written
+    assert demo.main(["--minutes", "x"]) == 2  # argparse's usage error
+    assert "argument --minutes: invalid float value: 'x'" in capsys.readouterr().err
+
+
+def test_a_failed_stage_exits_1_naming_it(tmp_path, monkeypatch, capsys):
+    def failing(*args):
+        return [sys.executable, "-c", "import sys; sys.exit(3)", *args]
+
+    monkeypatch.setattr(demo, "_c2f", failing)
+    out = tmp_path / "demo"
+    assert demo.main(["--out", str(out), "--tiny"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("c2f demo: failed: stage synth-train: ")
+    assert not (out / "stages.json").exists()  # the failed stage is not recorded as done

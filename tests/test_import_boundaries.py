@@ -57,7 +57,7 @@ ALLOWED = {
     # infer.closed_loop (`c2f demo --closed-loop`) renders its known-answer feature maps with
     # testing.features, the same ones the infer tests use.
     "infer": {"posecore", "train", "testing"},
-    "testing": {"posecore"},
+    "testing": {"posecore", "train"},  # testing.presets builds the tiny TrainConfig
     "c2f": {"posecore"},  # plus lazy importlib dispatch, which ast does not see
 }
 

@@ -9,6 +9,7 @@ beside every run as plain data (`to_dict` -> yaml.safe_dump) and inside every ch
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -155,6 +156,23 @@ class OptimConfig:
     amp: bool = _f(True, "mixed precision (float16 autocast + grad scaling), CUDA only")
 
 
+#: what `device` accepts
+DEVICES = "auto | cpu | cuda | cuda:N"
+_DEVICE_RE = re.compile(r"auto|cpu|cuda(:\d+)?")
+
+
+def _number(where: str, value: float, lo: float, hi: float = math.inf, *, open_lo=False) -> None:
+    """ConfigError naming `where` unless `value` is finite and in [lo, hi] ((lo, hi] with
+    open_lo)."""
+    if math.isfinite(value) and (value > lo if open_lo else value >= lo) and value <= hi:
+        return
+    if hi == math.inf:
+        want = f"{'>' if open_lo else '>='} {lo:g}"
+    else:
+        want = f"in {'(' if open_lo else '['}{lo:g}, {hi:g}]"
+    raise ConfigError(f"{where}: expected a number {want}, got {value!r}")
+
+
 @dataclass
 class TrainConfig:
     """Everything a training run needs; saved as plain data in every checkpoint."""
@@ -212,6 +230,38 @@ class TrainConfig:
             raise ConfigError("loss.temperature and loss.clutter_weight: expected > 0")
         if d.background_samples < 1:
             raise ConfigError(f"data.background_samples: expected >= 1, got {d.background_samples}")
+        a = self.augment
+        _number("optim.lr", o.lr, 0.0, open_lo=True)
+        _number("optim.weight_decay", o.weight_decay, 0.0)
+        if len(o.betas) != 2 or not all(math.isfinite(b) and 0.0 <= b < 1.0 for b in o.betas):
+            raise ConfigError(f"optim.betas: expected two numbers in [0, 1), got {o.betas}")
+        _number("optim.min_lr_ratio", o.min_lr_ratio, 0.0, 1.0)
+        _number("optim.clip_grad_norm", o.clip_grad_norm, 0.0)
+        for name in ("scale_p", "hflip_p", "brightness", "contrast", "saturation"):
+            _number(f"augment.{name}", getattr(a, name), 0.0, 1.0)
+        _number("augment.hue", a.hue, 0.0, 0.5)
+        _number("loss.neighbour_radius", self.loss.neighbour_radius, 0.0)
+        _number("loss.background_weight", self.loss.background_weight, 0.0)
+        at_least = {
+            "optim.warmup_steps": (o.warmup_steps, 0),
+            "data.workers": (d.workers, 0),
+            "data.val_max_images": (d.val_max_images, 1),
+            "data.max_resample": (d.max_resample, 0),
+            "data.mask_margin_px": (d.mask_margin_px, 0),
+            "data.min_visible_vertices": (d.min_visible_vertices, 1),
+            "model.feature_dim": (self.model.feature_dim, 1),
+            "model.decoder_channels": (self.model.decoder_channels, 1),
+            "memory.n_vertices": (self.memory.n_vertices, 8),
+            "log_every": (self.log_every, 1),
+            "val_every": (self.val_every, 0),
+            "checkpoint_every": (self.checkpoint_every, 0),
+            "threads": (self.threads, 0),
+        }
+        for where, (value, least) in at_least.items():
+            if value < least:
+                raise ConfigError(f"{where}: expected an integer >= {least}, got {value}")
+        if not _DEVICE_RE.fullmatch(self.device):
+            raise ConfigError(f"device (--device): expected {DEVICES}, got {self.device!r}")
 
 
 # --------------------------------------------------------------------------- plain data

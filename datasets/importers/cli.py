@@ -1,8 +1,10 @@
 """`c2f import pascal3d|objectnet3d|occluded-pascal3d|bop --root R --out DIR ...`.
 
-Prints per-item warnings (naming the file) as they happen and a summary at the end. Exit 0
-when the import ran (bad items are skipped and counted), 1 when it could not run or nothing
-was imported, 2 for bad arguments (argparse).
+Prints per-item warnings (naming the file) as they happen and a summary at the end. Exit codes
+(docs/design.md, "Command line"): 0 when the import ran (bad items are skipped and counted);
+2 for bad input, with one line on stderr naming the file or argument (a bad option, a --root
+that is not the named release, a malformed --category-map, an --out holding something else),
+found before anything is written; 1 for a failed run (nothing was imported, or writing failed).
 """
 
 from __future__ import annotations
@@ -151,8 +153,11 @@ def run(args: argparse.Namespace) -> ImportSummary:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of `c2f import`; returns the exit code."""
-    args = build_parser().parse_args(argv)
+    """Entry point of `c2f import`; returns the exit code (0 done, 2 bad input, 1 failed)."""
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2), printed by argparse
+        return int(exc.code or 0)
     handler = _TqdmHandler()
     logger.addHandler(handler)
     propagate = logger.propagate
@@ -160,14 +165,17 @@ def main(argv: list[str] | None = None) -> int:
     try:
         summary = run(args)
     except DatasetImportError as exc:
-        print(f"c2f import {args.source}: error: {exc}", file=sys.stderr)
+        print(f"c2f import {args.source}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # e.g. --out not writable, a full disk
+        print(f"c2f import {args.source}: failed: {' '.join(str(exc).split())}", file=sys.stderr)
         return 1
     finally:
         logger.removeHandler(handler)
         logger.propagate = propagate
     print(summary.format())
     if summary.images == 0:
-        print(f"c2f import {args.source}: error: nothing was imported", file=sys.stderr)
+        print(f"c2f import {args.source}: failed: nothing was imported", file=sys.stderr)
         return 1
     return 0
 

@@ -1,6 +1,8 @@
 import subprocess
 import sys
 
+import pytest
+
 from c2f import cli
 
 
@@ -51,3 +53,26 @@ def test_every_subcommand_help_renders(capsys):
         out = capsys.readouterr().out
         assert code == 0, name
         assert "usage:" in out, name
+
+
+@pytest.mark.parametrize(
+    ("argv", "named"),
+    [
+        (["check", "{tmp}/nowhere"], "nowhere: dataset folder not found"),
+        (["train", "--out", "{tmp}/run"], "--data: no dataset given"),
+        (["train", "--data", "{tmp}", "--out", "{tmp}/run", "--device", "gpu7"], "--device"),
+        (["import", "bop", "--root", "{tmp}/nowhere", "--out", "{tmp}/o", "--split", "test",
+          "--category-map", "1=mug"], "not a BOP dataset"),
+        (["augment", "--in", "{tmp}/nowhere", "--out", "{tmp}/o"], "--in"),
+        (["occlude", "--in", "{tmp}/nowhere", "--out", "{tmp}/o", "--level", "1"], "--in"),
+        (["demo", "--out", "{tmp}/o", "--minutes", "-1"], "--minutes"),
+    ],
+)  # fmt: skip
+def test_bad_input_exits_2_with_one_line_in_every_subcommand(argv, named, tmp_path, capsys):
+    """docs/design.md, "Command line": bad input exits 2 with one line on stderr naming the
+    file or argument, no traceback, nothing written."""
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and named in err and "Traceback" not in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == []

@@ -153,7 +153,8 @@ def test_bad_input_is_refused_before_writing(source, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--textures" in err and str(empty) in err
     assert augment.main(["--in", str(source), "--out", str(out), "--range", "8,4"]) == 2
-    assert "--range" in capsys.readouterr().err
+    # one line naming the argument, expected vs actual; no traceback
+    assert capsys.readouterr().err == "c2f augment: error: --range: expected 0 < A < B, got '8,4'\n"
     assert augment.main(["--in", str(source), "--out", str(out), "--scales", "0"]) == 2
     assert "--scales" in capsys.readouterr().err
     assert augment.main(["--in", str(source), "--out", str(out), "--split", "val"]) == 2

@@ -146,3 +146,29 @@ def test_library_api_and_missing_folder(tmp_path):
     msgs = [str(d) for d in check_dataset(tmp_path / "empty")]
     assert any("dataset.json: file not found" in m for m in msgs)
     assert any("no scenes" in m for m in msgs)
+
+
+def test_cli_exit_codes_bad_input_2_defects_1(imported, tmp_path, capsys):
+    """Not a dataset at all (bad input) exits 2 with one line on stderr; a dataset that was read
+    and has defects exits 1 with the report (test_undecodable_image_and_broken_dataset_json)."""
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "file").write_text("")
+    for root, why in (
+        (tmp_path / "nowhere", "dataset folder not found"),
+        (tmp_path / "file", "expected a dataset folder, got a file"),
+        (tmp_path / "empty", "not a dataset (no dataset.json and no <split>/<scene_id>/ folders)"),
+    ):
+        assert main([str(root)]) == 2
+        cap = capsys.readouterr()
+        assert cap.err == f"c2f check: error: {root}: {why}\n" and cap.out == ""
+    assert main([str(imported["bop"]), "--min-iou", "1.5"]) == 2
+    assert (
+        capsys.readouterr().err
+        == "c2f check: error: --min-iou: expected a number in (0, 1], got 1.5\n"
+    )
+    assert main([str(imported["bop"]), "--min-iou", "x"]) == 2  # argparse's own usage error
+    assert "argument --min-iou: invalid float value: 'x'" in capsys.readouterr().err
+    # Scenes without dataset.json: a dataset with a defect, not "not a dataset".
+    root = _copy(imported["bop"], tmp_path)
+    (root / "dataset.json").unlink()
+    assert "dataset.json: file not found" in _report(root, capsys)

@@ -1,5 +1,5 @@
 """`c2f import`: PASCAL3D+ (both subsets), ObjectNet3D, OccludedPASCAL3D+ and BOP fixtures in
-their own layouts (tests/synth/conftest.py) imported into our format and read back."""
+their own layouts (testing.source_datasets) imported into our format and read back."""
 
 from __future__ import annotations
 
@@ -181,8 +181,10 @@ def test_not_a_release_and_unknown_category_are_errors(sources, tmp_path, capsys
     with pytest.raises(DatasetImportError, match="not a PASCAL3D.* release"):
         import_pascal3d(bogus, tmp_path / "o1")
     argv = ["pascal3d", "--root", str(bogus), "--out", str(tmp_path / "o1")]
-    assert cli.main(argv) == 1
-    assert str(bogus) in capsys.readouterr().err
+    assert cli.main(argv) == 2  # bad input: one line naming the folder, nothing written
+    err = capsys.readouterr().err
+    assert err.startswith("c2f import pascal3d: error: ") and str(bogus) in err
+    assert len(err.splitlines()) == 1 and not (tmp_path / "o1").exists()
     with pytest.raises(DatasetImportError, match=r"sheep_imagenet: category 'sheep' is not in"):
         import_pascal3d(sources["pascal3d"], tmp_path / "o2", categories=["sheep"])
     # A category with CAD models but no annotations of the subset is not in it either.
@@ -381,7 +383,7 @@ def test_bop_round_trip(sources, imported):
     assert records.find_rgb(scene, 0).read_bytes() == src_rgb.read_bytes()
 
 
-def test_bop_errors_and_category_maps(sources, tmp_path):
+def test_bop_errors_and_category_maps(sources, tmp_path, capsys):
     assert parse_category_map("1=mug, 2=bowl") == {1: "mug", 2: "bowl"}
     (tmp_path / "m.json").write_text('{"1": "mug"}')
     (tmp_path / "m.yaml").write_text("1: mug\n2: bowl\n")
@@ -403,7 +405,14 @@ def test_bop_errors_and_category_maps(sources, tmp_path):
     assert s.written == 0 and "000000.png" in s.skipped[0].path
     argv = ["bop", "--root", str(broken), "--out", str(tmp_path / "o3"), "--split", "test",
             "--category-map", "1=box"]  # fmt: skip
-    assert cli.main(argv) == 1
+    assert cli.main(argv) == 1  # a failed run: it ran, and nothing was imported
+    assert "c2f import bop: failed: nothing was imported" in capsys.readouterr().err
+    argv = ["bop", "--root", str(sources["bop"]), "--out", str(tmp_path / "o4"), "--split", "test",
+            "--category-map", "1:box"]  # fmt: skip
+    assert cli.main(argv) == 2  # bad input: a malformed map, named
+    err = capsys.readouterr().err
+    assert err.startswith("c2f import bop: error: ") and "obj_id=category" in err
+    assert len(err.splitlines()) == 1 and not (tmp_path / "o4").exists()
 
 
 def test_bop_depth_is_optional(sources, tmp_path):
@@ -417,14 +426,17 @@ def test_bop_depth_is_optional(sources, tmp_path):
 # --------------------------------------------------------------------------- command line
 
 
-def test_cli_help(capsys):
-    with pytest.raises(SystemExit) as e:
-        cli.main(["--help"])
-    assert e.value.code == 0
+def test_cli_help_and_usage_errors(tmp_path, capsys):
+    assert cli.main(["--help"]) == 0
     out = capsys.readouterr().out
     assert out.startswith("usage: c2f import")
     for name in ("pascal3d", "objectnet3d", "occluded-pascal3d", "bop"):
         assert name in out
+    argv = ["occluded-pascal3d", "--root", "r", "--pascal3d-root", "p", "--out", str(tmp_path)]
+    assert cli.main([*argv, "--levels", "7"]) == 2
+    err = capsys.readouterr().err
+    assert "argument --levels: expected levels in 0-3, got '7'" in err.splitlines()[-1]
+    assert cli.main(["frobnicate"]) == 2
 
 
 def test_import_and_check_load_no_torch():

@@ -129,7 +129,10 @@ def test_bad_input_is_refused_before_writing(source, tmp_path, capsys):
     assert (
         occlude.main(["--in", str(source), "--out", str(out), "--level", "1", "--tries", "0"]) == 2
     )
-    assert "--tries" in capsys.readouterr().err
+    # one line naming the argument, expected vs actual; no traceback
+    assert (
+        capsys.readouterr().err == "c2f occlude: error: --tries: expected an integer >= 1, got 0\n"
+    )
     assert not out.exists()
 
 

@@ -170,6 +170,7 @@ def _closed_loop(mesh, vfeat, vps, occlude, multi_object=True, coarse=None):
     return ests, errs
 
 
+@pytest.mark.slow
 def test_closed_loop_one_object_with_occluder(mesh, vfeat):
     vp = Viewpoint(2.2, 0.25, 0.05, 26.0, 30.0, 21.0, 375.0)
     _, errs = _closed_loop(mesh, vfeat, [vp], occlude=0.25)
@@ -177,6 +178,7 @@ def test_closed_loop_one_object_with_occluder(mesh, vfeat):
     assert rot < 5.0 and dist < 0.02, errs
 
 
+@pytest.mark.slow
 def test_closed_loop_with_the_margin_objective(mesh, vfeat):
     vp = Viewpoint(2.2, 0.25, 0.05, 26.0, 30.0, 21.0, 375.0)
     coarse = CoarseConfig(objective="margin")
@@ -205,6 +207,7 @@ def test_box_initialisation_gives_per_peak_distinct_rotations(mesh, vfeat):
     assert props[0].location == (25.0, 20.0)
 
 
+@pytest.mark.slow
 def test_closed_loop_two_overlapping_objects(mesh, vfeat):
     vps = [Viewpoint(0.9, 0.2, 0.0, 24.0, 20.0, 20.0, 375.0),
            Viewpoint(4.0, 0.35, 0.1, 34.0, 35.0, 19.0, 375.0)]  # fmt: skip

@@ -21,11 +21,10 @@ from infer.config import ConfigError, InferConfig
 from infer.evaluate import main as eval_main
 from infer.predictor import Predictor
 from posecore import records
+from testing.presets import TINY_TRAIN as TINY
 from testing.toydata import write_toy_dataset
 from train.config import DataSource, load_config
 from train.loop import train
-
-from ..train.conftest import TINY
 
 FAST = {"grid": {"azimuths": 4, "elevations": 1, "thetas": 1, "locations": [3, 3],
                  "distances": 2}, "refine": {"steps": 3, "milestones": [1]},

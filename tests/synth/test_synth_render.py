@@ -18,7 +18,8 @@ from posecore.diff import rasterize
 from synth.config import load_config
 from synth.pipeline import run
 
-pytestmark = pytest.mark.bpy
+# slow: the module's dataset takes 6 s to render, and every test here starts Blender workers
+pytestmark = [pytest.mark.bpy, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[2]
 TINY = ROOT / "configs" / "synth" / "tiny.yaml"
 

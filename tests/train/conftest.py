@@ -11,11 +11,8 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import pytest
 
+from testing.presets import tiny_train_config
 from testing.toydata import write_toy_dataset
-from train.config import DataSource, TrainConfig, load_config
-
-ROOT = Path(__file__).resolve().parents[2]
-TINY = ROOT / "configs" / "train" / "tiny.yaml"
 
 
 @pytest.fixture(scope="session")
@@ -24,20 +21,7 @@ def toy_dataset(tmp_path_factory) -> Path:
     return write_toy_dataset(tmp_path_factory.mktemp("toy") / "cars", n_images=12, seed=3)
 
 
-def make_tiny_config(dataset: Path, **overrides) -> TrainConfig:
-    """The tiny preset on `dataset`; overrides as section__field=value."""
-    cfg = load_config(TINY)
-    cfg.data.sources = [DataSource(str(dataset), 1.0, "toy")]
-    for dotted, value in overrides.items():
-        obj = cfg
-        parts = dotted.split("__")
-        for p in parts[:-1]:
-            obj = getattr(obj, p)
-        setattr(obj, parts[-1], value)
-    return cfg
-
-
 @pytest.fixture
 def tiny_config(toy_dataset):
     """A factory: the tiny preset on the toy dataset, with field overrides."""
-    return lambda **overrides: make_tiny_config(toy_dataset, **overrides)
+    return lambda **overrides: tiny_train_config(toy_dataset, **overrides)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import yaml
 
+from testing.presets import REPO_ROOT as ROOT
 from train.cli import build_parser, resolve_config
 from train.config import (
     ConfigError,
@@ -16,8 +17,6 @@ from train.config import (
     set_field,
     to_dict,
 )
-
-from .conftest import ROOT
 
 
 @pytest.mark.parametrize("name", ["paper", "cpu", "tiny"])

@@ -13,12 +13,13 @@ import time
 import pytest
 import torch
 
+from testing.presets import REPO_ROOT as ROOT
+from testing.presets import TINY_TRAIN as TINY
+from testing.presets import tiny_train_config as make_tiny_config
 from train.checkpoint import CheckpointError, load_model, read_checkpoint, save_checkpoint
 from train.cli import main
 from train.config import ConfigError
 from train.loop import lr_at, train
-
-from .conftest import ROOT, TINY, make_tiny_config
 
 #: One 12-step run, as CLI flags and as a config (the resume tests compare against it).
 RUN12_FLAGS = ["--max-steps", "12", "--checkpoint_every", "2", "--optim.schedule", "cosine",
@@ -65,6 +66,7 @@ def test_two_steps_through_the_cli(toy_dataset, tmp_path):
     assert any(r["val_acc"] for r in rows)
 
 
+@pytest.mark.slow  # 9 s
 def test_loss_decreases_over_30_steps(tiny_config, tmp_path):
     cfg = tiny_config(optim__max_steps=30, checkpoint_every=0)
     train(cfg, tmp_path / "run", progress=False)
@@ -80,6 +82,7 @@ def _same_state(a: dict, b: dict) -> None:
         assert torch.equal(a[k], b[k]), k
 
 
+@pytest.mark.slow  # 7 s, and 6 s for the whole_run fixture
 def test_resume_after_a_stop_equals_an_uninterrupted_run(tiny_config, whole_run, tmp_path):
     cfg = tiny_config(**RUN12)
     first = train(cfg, tmp_path / "split", stop_at_step=6, progress=False)
@@ -98,6 +101,7 @@ def test_resume_after_a_stop_equals_an_uninterrupted_run(tiny_config, whole_run,
     assert steps == list(range(1, 13))
 
 
+@pytest.mark.slow  # 13 s: a CLI run in a subprocess, killed, resumed
 def test_resume_after_a_kill(toy_dataset, whole_run, tmp_path):
     """SIGKILL a CLI run right after a checkpoint appears; resuming reproduces the weights of
     an uninterrupted run (the checkpoint write is atomic, so the kill can land anywhere)."""
@@ -124,6 +128,7 @@ def test_resume_after_a_kill(toy_dataset, whole_run, tmp_path):
     _same_state(a["memory"], b["memory"])
 
 
+@pytest.mark.slow  # 5 s: a fresh interpreter imports torch
 def test_checkpoint_rebuilds_the_model_in_a_fresh_process(two_step_run, tmp_path):
     run, result = two_step_run
     net = result.model.eval()
@@ -182,7 +187,7 @@ def test_resume_refuses_another_config_and_fresh_run_refuses_overwrite(
 
 
 def test_cli_reports_bad_input(tmp_path, capsys):
-    assert main(["--config", str(TINY), "--data", str(tmp_path), "--out", str(tmp_path / "r")]) == 1
+    assert main(["--config", str(TINY), "--data", str(tmp_path), "--out", str(tmp_path / "r")]) == 2
     assert "no dataset.json" in capsys.readouterr().err
 
 
