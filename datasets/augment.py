@@ -37,7 +37,6 @@ import argparse
 import copy
 import dataclasses
 import math
-import sys
 import time
 import warnings
 from collections import Counter
@@ -64,6 +63,7 @@ from datasets.derive import (
     parse_pair,
     read_image,
     resolve_splits,
+    run_command,
     seed_for,
     write_header_last,
     write_image_files,
@@ -421,38 +421,26 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`c2f augment ...`; returns the exit code (docs/design.md, "Command line"): 2 bad input
-    (one line on stderr, nothing written), 1 a failed run (scenes skipped, a write failed),
-    0 done."""
-    parser = _parser()
+    """`c2f augment ...`; returns the exit code (datasets.derive.run_command)."""
+    return run_command("augment", _parser(), argv, _augment)
+
+
+def _augment(args: argparse.Namespace) -> AugmentSummary:
+    cfg = AugmentConfig(
+        scales=args.scales,
+        distance_range=parse_pair(args.range, "--range"),
+        size_range=parse_pair(args.size_range, "--size-range") if args.size_range else None,
+        ref_focal=args.ref_focal,
+        center=not args.no_center,
+        seed=args.seed,
+        splits=args.split,
+    )
+    cfg.validate()
+    check_input_dataset(args.src)
     try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:  # --help or a usage error, already printed by argparse
-        return int(exc.code or 0)
-    try:
-        cfg = AugmentConfig(
-            scales=args.scales,
-            distance_range=parse_pair(args.range, "--range"),
-            size_range=parse_pair(args.size_range, "--size-range") if args.size_range else None,
-            ref_focal=args.ref_focal,
-            center=not args.no_center,
-            seed=args.seed,
-            splits=args.split,
+        textures = (
+            TextureSource.from_path(args.textures) if args.textures else TextureSource.builtin()
         )
-        cfg.validate()
-        check_input_dataset(args.src)
-        try:
-            textures = (
-                TextureSource.from_path(args.textures) if args.textures else TextureSource.builtin()
-            )
-        except ValueError as exc:
-            raise InputError(f"--textures: {exc}") from None
-        summary = run(args.src, args.out, cfg, textures, args.overwrite, progress=not args.quiet)
-    except InputError as exc:
-        print(f"c2f augment: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
-    except OSError as exc:  # e.g. --out not writable, a full disk: a failed run
-        print(f"c2f augment: failed: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 1
-    print(summary.format())
-    return 1 if summary.failed_scenes else 0
+    except ValueError as exc:
+        raise InputError(f"--textures: {exc}") from None
+    return run(args.src, args.out, cfg, textures, args.overwrite, progress=not args.quiet)

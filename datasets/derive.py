@@ -9,9 +9,12 @@ dataset.json last, so a folder without dataset.json is an unfinished run.
 
 from __future__ import annotations
 
+import argparse
 import os
 import shutil
+import sys
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,6 +30,27 @@ from posecore.records import C2FInfo, DatasetInfo, FrameRecord
 class InputError(ValueError):
     """Bad command-line input, found before anything is written; the message names the
     argument (e.g. "--in: /x has no dataset.json")."""
+
+
+def run_command(command: str, parser: argparse.ArgumentParser, argv, work: Callable) -> int:
+    """Parse `argv` with `parser` and run `work(args)` (returning a summary with `format()` and
+    `failed_scenes`) under the exit-code rule of docs/design.md, "Command line": 2 bad input
+    (an InputError: one line on stderr, nothing written), 1 a failed run (an OSError such as a
+    full disk, or scenes that failed), 0 done. `command` names the subcommand in messages."""
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help or a usage error, already printed by argparse
+        return int(exc.code or 0)
+    try:
+        summary = work(args)
+    except InputError as exc:
+        print(f"c2f {command}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # e.g. --out not writable, a full disk: a failed run
+        print(f"c2f {command}: failed: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
+    print(summary.format())
+    return 1 if summary.failed_scenes else 0
 
 
 # --------------------------------------------------------------------------- seeds

@@ -44,7 +44,6 @@ import argparse
 import copy
 import dataclasses
 import math
-import sys
 import time
 import warnings
 from collections import OrderedDict
@@ -73,6 +72,7 @@ from datasets.derive import (
     occluder_pixels,
     read_image,
     resolve_splits,
+    run_command,
     seed_for,
     write_header_last,
     write_image_files,
@@ -861,24 +861,10 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`c2f occlude ...`; returns the exit code (docs/design.md, "Command line"): 2 bad input
-    (one line on stderr, nothing written), 1 a failed run (scenes skipped, a write failed),
-    0 done."""
-    parser = _parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:  # --help or a usage error (e.g. --level 4), printed by argparse
-        return int(exc.code or 0)
+    """`c2f occlude ...`; returns the exit code (datasets.derive.run_command)."""
+    return run_command("occlude", _parser(), argv, _occlude)
+
+
+def _occlude(args: argparse.Namespace):
     cfg = OccludeConfig(level=args.level, seed=args.seed, tries=args.tries, splits=args.split)
-    try:
-        summary = run(
-            args.src, args.out, cfg, args.occluders, args.overwrite, progress=not args.quiet
-        )
-    except InputError as exc:
-        print(f"c2f occlude: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
-    except OSError as exc:  # e.g. --out not writable, a full disk: a failed run
-        print(f"c2f occlude: failed: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 1
-    print(summary.format())
-    return 1 if summary.failed_scenes else 0
+    return run(args.src, args.out, cfg, args.occluders, args.overwrite, progress=not args.quiet)
