@@ -107,7 +107,8 @@ class ModelConfig:
     backbone: str = _f("resnet50", "resnet50 | resnet18 | efficientnet_lite0")
     pretrained: str = _f(
         "imagenet",
-        "imagenet (packaged for efficientnet_lite0, torchvision download for resnets), "
+        "imagenet (packaged for efficientnet_lite0; for resnets torchvision's cached file, "
+        "never downloaded), "
         "a state-dict path, or none",
     )
     feature_dim: int = _f(128, "feature channels (unit norm)")

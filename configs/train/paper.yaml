@@ -1,8 +1,8 @@
 # The paper's setting (docs/method.md sections 1-3): ImageNet ResNet-50 with the
 # stride-8 U-Net decoder, 320 x 448 inputs, Adam lr 1e-4 / weight decay 1e-4, gradient
 # accumulation 10, vertex memory momentum 0.96, clutter queue 2560, T = 0.07.
-# For a GPU. ResNet-50 ImageNet weights: --pretrained PATH (a torchvision state dict) offline,
-# or `imagenet` on a machine that can download them.
+# For a GPU. ResNet-50 ImageNet weights are never downloaded: --pretrained PATH (a torchvision
+# state dict), or `imagenet` with resnet50-0676ba61.pth in $TORCH_HOME/hub/checkpoints/.
 data:
   image_size: [320, 448]
   workers: 8

@@ -71,6 +71,22 @@ def test_resnet_weights_from_a_local_file(tmp_path):
         build_feature_net("resnet18", 8, 8, pretrained=str(tmp_path / "missing.pth"))
 
 
+def test_resnet_imagenet_weights_come_from_the_local_cache_never_a_download(tmp_path, monkeypatch):
+    import torchvision
+
+    monkeypatch.setattr(torch.hub, "get_dir", lambda: str(tmp_path / "hub"))
+    # Nothing cached: a clear error naming the file and the alternatives, no network access.
+    with pytest.raises(FileNotFoundError, match=r"resnet18-f37072fd\.pth.*--pretrained PATH"):
+        build_feature_net("resnet18", 8, 8, pretrained="imagenet")
+    # torchvision's file in its cache folder: loaded from there.
+    ref = torchvision.models.resnet18(weights=None)
+    cached = tmp_path / "hub" / "checkpoints" / "resnet18-f37072fd.pth"
+    cached.parent.mkdir(parents=True)
+    torch.save(ref.state_dict(), cached)
+    net = build_feature_net("resnet18", 8, 8, pretrained="imagenet")
+    torch.testing.assert_close(net.encoder.layer1[0].conv1.weight, ref.layer1[0].conv1.weight)
+
+
 def test_sample_at_pixels_matches_the_feature_map_pixel_centres():
     # A map whose channel 0 is the feature-map column j and channel 1 the row i (plus a
     # constant third channel so the re-normalisation keeps the ratio readable).

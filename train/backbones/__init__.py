@@ -137,7 +137,7 @@ def build_feature_net(
     pretrained: str | Path | None = None,
 ) -> FeatureNet:
     """A FeatureNet. pretrained: None = random init; "imagenet" = the packaged weights for
-    efficientnet_lite0, torchvision's download for the ResNets (online machines); a path =
+    efficientnet_lite0, torchvision's cached file for the ResNets (never downloaded); a path =
     a state dict of the encoder's classifier network on disk (strict)."""
     return FeatureNet(backbone, feature_dim, decoder_channels, pretrained)
 

@@ -2,7 +2,9 @@
 
 Weights: None = random init; a path = a torchvision-format ImageNet state dict on disk
 (loaded strictly, e.g. `resnet50-0676ba61.pth` copied from an online machine); "imagenet" =
-torchvision's download (needs network: kept for machines that are online).
+torchvision's ImageNet weights from its local cache (`$TORCH_HOME/hub/checkpoints/`, where an
+online torchvision keeps its downloads). Nothing is downloaded: the project runs offline, so a
+missing file is an error that says where to put it or to pass a path.
 """
 
 from __future__ import annotations
@@ -23,6 +25,26 @@ _BUILDERS = {
 }
 
 
+def imagenet_weights_path(name: str) -> Path:
+    """The cached torchvision ImageNet weights of ResNet `name` (IMAGENET1K_V1, the weights the
+    reference code used), never downloaded.
+
+    Raises:
+        FileNotFoundError: not in the cache; the message names the file to copy there and the
+            alternatives (a state-dict path, or `none` for random init).
+    """
+    _, weights_enum, _ = _BUILDERS[name]
+    url = getattr(torchvision.models, weights_enum).IMAGENET1K_V1.url
+    path = Path(torch.hub.get_dir()) / "checkpoints" / url.rsplit("/", 1)[-1]
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"{name} ImageNet weights are not bundled and are never downloaded: copy "
+            f"{path.name} (torchvision's file) to {path.parent}/, or pass a state-dict file "
+            "(--pretrained PATH), or pretrained: none for random init"
+        )
+    return path
+
+
 class ResNetEncoder(nn.Module):
     """A torchvision ResNet through layer4 without the classifier.
 
@@ -35,20 +57,15 @@ class ResNetEncoder(nn.Module):
         if name not in _BUILDERS:
             raise ValueError(f"name: expected one of {sorted(_BUILDERS)}, got {name!r}")
         build, weights_enum, channels = _BUILDERS[name]
-        if weights is not None and str(weights) == "imagenet":
-            # Online machines only: torchvision downloads into its cache (V1 = the weights the
-            # reference code used).
-            net = build(weights=getattr(torchvision.models, weights_enum).IMAGENET1K_V1)
-        else:
-            net = build(weights=None)
-            if weights is not None:
-                path = Path(weights)
-                if not path.is_file():
-                    raise FileNotFoundError(f"{name} weights: {path} not found")
-                state = torch.load(path, map_location="cpu", weights_only=True)
-                if isinstance(state, dict) and "state_dict" in state:
-                    state = state["state_dict"]
-                net.load_state_dict(state, strict=True)
+        net = build(weights=None)
+        if weights is not None:
+            path = imagenet_weights_path(name) if str(weights) == "imagenet" else Path(weights)
+            if not path.is_file():
+                raise FileNotFoundError(f"{name} weights: {path} not found")
+            state = torch.load(path, map_location="cpu", weights_only=True)
+            if isinstance(state, dict) and "state_dict" in state:
+                state = state["state_dict"]
+            net.load_state_dict(state, strict=True)
         self.stem = nn.Sequential(net.conv1, net.bn1, net.relu, net.maxpool)
         self.layer1, self.layer2, self.layer3, self.layer4 = (
             net.layer1,
