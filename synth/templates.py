@@ -9,6 +9,11 @@ objects); blender_scenes/<name>.json declares where targets may stand and the ca
 
 The .blend carries the same values as custom properties (written by build_templates.py) so a
 user editing it in Blender sees them. A user template is a path to a .blend with its sidecar.
+
+The sidecar names no file: its values are numbers and Blender object names, and nothing in it
+is opened as a path (only the .blend given and the sidecar beside it are read). A key that
+names a file must be opened through `datasets.importers.common.inside(blend.parent, value)`,
+so that it stays inside the template's folder.
 """
 
 from __future__ import annotations

@@ -10,7 +10,13 @@
 * OccludedPASCAL3D+: images/carFGL<l>_BGL<l>/<name>.JPEG and annotations/.../<name>.npz
   (source, mask as a JPEG-like uint8 image, occluder_mask, box, occluder_box, ...) for two of
   the PASCAL3D+ val images.
-* A BOP dataset: models/ (PLY, mm), test/000003/ with two boxes, masks, scene_gt_info, depth.
+* A BOP dataset: models/ (PLY, mm), test/000003/ with two boxes, masks, scene_gt_info, depth
+  (more scenes on request, each with some of the boxes).
+* A "secret" file (`write_secret_image`): a small PNG of seeded noise whose bytes appear in no
+  fixture, to plant outside a source root and check that an import never copies it.
+
+The record file names of the PASCAL3D+ and ObjectNet3D fixtures can be overridden (e.g. with
+a path out of the release), to build crafted annotations.
 
 Silhouettes are computed exactly at pixel centres (a convex polygon test), the way the
 project's rasterizer samples, so imported masks and projected labels can be compared.
@@ -184,8 +190,23 @@ def _bbox_of(mask: np.ndarray) -> list[float]:
     return [xs.min() + 1.0, ys.min() + 1.0, xs.max() + 1.0, ys.max() + 1.0]  # MATLAB 1-based
 
 
-def build_pascal3d(root: Path) -> dict[str, np.ndarray]:
-    """Write the PASCAL3D+ fixture release; return the full object mask of each image."""
+def write_secret_image(path: Path, seed: int = 1234) -> bytes:
+    """Write a 24 x 16 PNG of seeded noise at `path` (folders made); return its bytes."""
+    rgb = np.random.default_rng(seed).integers(0, 256, size=(16, 24, 3), dtype=np.uint8)
+    ok, buf = cv2.imencode(".png", rgb)
+    assert ok
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(buf.tobytes())
+    return buf.tobytes()
+
+
+def build_pascal3d(root: Path, filenames: dict[str, str] | None = None) -> dict[str, np.ndarray]:
+    """Write the PASCAL3D+ fixture release; return the full object mask of each image.
+
+    `filenames` {image name: record.filename} replaces the file name written in the records
+    of those images (the image files keep their names).
+    """
+    filenames = filenames or {}
     rng = np.random.default_rng(7)
     for (cat, cad), _ in CAD_BOXES.items():
         if cat == "chair":
@@ -212,9 +233,8 @@ def build_pascal3d(root: Path) -> dict[str, np.ndarray]:
             mat_objs.append((cls, bbox, _mat_viewpoint(raw), cad))
         masks[name] = full
         _jpeg(root / "Images" / folder / f"{name}.JPEG", rgb)
-        _save_record(
-            root / "Annotations" / folder / f"{name}.mat", f"{name}.JPEG", (w, h), mat_objs
-        )
+        filename = filenames.get(name, f"{name}.JPEG")
+        _save_record(root / "Annotations" / folder / f"{name}.mat", filename, (w, h), mat_objs)
         lists.setdefault((folder.split("_")[0], split), []).append(name)
     # Bad items, listed in the train split.
     good = P3D_IMAGES["n02958343_val1"][3][0]
@@ -267,8 +287,12 @@ def build_pascal3d(root: Path) -> dict[str, np.ndarray]:
     return masks
 
 
-def build_objectnet3d(root: Path) -> None:
-    """Write the ObjectNet3D fixture: two images, car and chair objects, imgsize records."""
+def build_objectnet3d(root: Path, filenames: dict[str, str] | None = None) -> None:
+    """Write the ObjectNet3D fixture: two images, car and chair objects, imgsize records.
+
+    `filenames` {image name: record.filename} as in build_pascal3d.
+    """
+    filenames = filenames or {}
     rng = np.random.default_rng(11)
     for cat in ("car", "chair"):
         v, f = box_vertices(cat, 1)
@@ -290,9 +314,8 @@ def build_objectnet3d(root: Path) -> None:
             _draw(rgb, m, (40, 200, 40))
             mat_objs.append((cls, _bbox_of(m), _mat_viewpoint(raw, viewport), 1))
         _jpeg(root / "Images" / f"{name}.JPEG", rgb)
-        _save_record(
-            root / "Annotations" / f"{name}.mat", f"{name}.JPEG", (w, h), mat_objs, "imgsize"
-        )
+        filename = filenames.get(name, f"{name}.JPEG")
+        _save_record(root / "Annotations" / f"{name}.mat", filename, (w, h), mat_objs, "imgsize")
     (root / "Image_sets").mkdir(parents=True, exist_ok=True)
     (root / "Image_sets" / "train.txt").write_text("n00000001_1\nn00000001_2\n")
 
@@ -356,8 +379,11 @@ def bop_poses() -> dict[int, np.ndarray]:
     }
 
 
-def build_bop(root: Path) -> dict:
-    """Write a BOP dataset: 2 box models, split test, scene 3, one image with both boxes."""
+def build_bop(root: Path, scenes: dict[int, tuple[int, ...]] | None = None) -> dict:
+    """Write a BOP dataset: 2 box models, split test, by default scene 3: one image with both
+    boxes. `scenes` {scene_id: obj_ids shown} writes those scenes instead (one image each,
+    the boxes at their bop_poses()). Returns the full and visible masks, poses and raw depth
+    of the image showing both boxes."""
     (root / "models").mkdir(parents=True, exist_ok=True)
     info = {}
     verts = {}
@@ -375,20 +401,34 @@ def build_bop(root: Path) -> dict:
     for obj_id, T in poses.items():
         uv = camera.project(se3.transform_points(T, verts[obj_id]), BOP_K)
         full[obj_id] = silhouette(uv, w, h)
+    for scene_id, shown in (scenes or {3: (1, 2)}).items():
+        _bop_scene(root / "test" / f"{scene_id:06d}", {k: full[k] for k in shown}, poses)
     visib = {1: full[1], 2: full[2] & ~full[1]}
-    scene = root / "test" / "000003"
-    for sub in ("rgb", "mask", "mask_visib", "depth"):
-        (scene / sub).mkdir(parents=True, exist_ok=True)
-    rgb = np.full((h, w, 3), 90, np.uint8)
-    rgb[full[2]] = (0, 180, 0)
-    rgb[full[1]] = (180, 0, 0)
-    cv2.imwrite(str(scene / "rgb" / "000000.png"), rgb[..., ::-1])
     depth = np.zeros((h, w), np.uint16)
     depth[full[2]] = 5000  # 0.5 m at depth_scale 0.1 mm
     depth[full[1]] = 3500
+    return {"full": full, "visib": visib, "poses": poses, "depth": depth}
+
+
+def _bop_scene(scene: Path, full: dict[int, np.ndarray], poses: dict[int, np.ndarray]) -> None:
+    """One BOP scene folder: image 0 showing the boxes of `full` (box 1 in front of box 2)."""
+    h, w = next(iter(full.values())).shape
+    visib = dict(full)
+    if 1 in full and 2 in full:
+        visib[2] = full[2] & ~full[1]
+    for sub in ("rgb", "mask", "mask_visib", "depth"):
+        (scene / sub).mkdir(parents=True, exist_ok=True)
+    rgb = np.full((h, w, 3), 90, np.uint8)
+    depth = np.zeros((h, w), np.uint16)
+    for obj_id, colour, z in ((2, (0, 180, 0), 5000), (1, (180, 0, 0), 3500)):
+        if obj_id in full:
+            rgb[full[obj_id]] = colour
+            depth[full[obj_id]] = z  # at depth_scale 0.1 mm
+    cv2.imwrite(str(scene / "rgb" / "000000.png"), rgb[..., ::-1])
     cv2.imwrite(str(scene / "depth" / "000000.png"), depth)
     gts, infos = [], []
-    for gt_id, (obj_id, T) in enumerate(poses.items()):
+    for gt_id, obj_id in enumerate(full):
+        T = poses[obj_id]
         cv2.imwrite(
             str(scene / "mask" / f"000000_{gt_id:06d}.png"), full[obj_id].astype(np.uint8) * 255
         )
@@ -431,4 +471,3 @@ def build_bop(root: Path) -> dict:
     )
     (scene / "scene_gt.json").write_text(json.dumps({"0": gts}))
     (scene / "scene_gt_info.json").write_text(json.dumps({"0": infos}))
-    return {"full": full, "visib": visib, "poses": poses, "depth": depth}

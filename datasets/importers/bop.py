@@ -20,10 +20,18 @@ bins (posecore.levels.DEFAULT_LEVEL_BINS); trunc_ratio is unknown (None).
 
 The object frames are BOP's (often origin at the model centre, axes arbitrary): dataset.json
 keeps the default up / front axes (+z / -y), which a BOP model need not follow.
+
+No file outside the source folders is read (common.inside, symlinks and ".." followed):
+models_info.json resolving outside the models folder is an error; a model file (or a file
+beside it) resolving outside it is not imported, with a warning (scenes showing that model are
+skipped); a scene folder resolving outside the split folder, or a label, image, mask or depth
+file resolving outside its scene folder, skips the scene with a warning naming the path. Every
+model is read and checked before anything is written.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import shutil
@@ -37,8 +45,10 @@ from datasets.importers.common import (
     IMAGE_EXTENSIONS,
     DatasetImportError,
     ImportSummary,
+    OutputStage,
+    OutsideRoot,
     existing_scene,
-    prepare_output,
+    inside,
     progress,
     read_image_file,
     remove_stale_scenes,
@@ -106,8 +116,12 @@ def parse_category_map(text: str) -> dict[int, str]:
     return out
 
 
+#: The label files of a BOP scene folder (read by posecore.records.read_scene_labels).
+SCENE_FILES = ("scene_camera.json", "scene_gt.json", "scene_gt_info.json", "scene_gt_c2f.json")
+
+
 def _load_models(models_dir: Path) -> dict[int, dict[str, float]]:
-    info_path = models_dir / "models_info.json"
+    info_path = inside(models_dir, "models_info.json")  # OutsideRoot: a DatasetImportError
     try:
         data = records.read_json(info_path)
     except RecordError as exc:
@@ -151,9 +165,15 @@ def import_bop(
         models_dir: the models folder to copy (models, models_cad, models_eval, ...).
         overwrite: replace an earlier import in `out`.
 
+    Returns:
+        The run's ImportSummary. `out` is written through common.OutputStage: complete when
+        the run ends having imported some image, else left as it was.
+
     Raises:
-        DatasetImportError: no models_info.json or split folder, or an obj_id of the map
-            that the dataset lacks.
+        DatasetImportError: before anything is written: no models_info.json (or one resolving
+            outside the models folder) or split folder, an obj_id of the map that the dataset
+            lacks, a model file that is missing or does not parse, or an --out holding
+            something else.
     """
     root, out = Path(root), Path(out)
     mdir = root / models_dir
@@ -177,37 +197,89 @@ def import_bop(
         "category_map": {str(k): v for k, v in sorted(category_map.items())},
         "with_depth": bool(with_depth),
     }
-    splits = prepare_output(out, config, overwrite)
+    stage = OutputStage(out, config, overwrite)
     summary = ImportSummary("bop", str(out), split)
-
-    # Models: copied as they are (BOP mm), plus files sharing their stem (textures).
+    files, verts = _read_models(mdir, sorted(models_info), summary)
+    models_info = {k: v for k, v in models_info.items() if k in verts}
     verts_by_cat: dict[str, list[np.ndarray]] = {}
     models = {}
-    for obj_id in sorted(models_info):
-        src = mdir / f"obj_{obj_id:06d}.ply"
-        if not src.is_file():
-            raise DatasetImportError(f"{src}: model file of obj_id {obj_id} not found")
-        (out / "models").mkdir(parents=True, exist_ok=True)
-        for f in mdir.glob(f"{src.stem}*"):
-            if f.is_file():
-                records.atomic_write_bytes(out / "models" / f.name, f.read_bytes())
-        try:
-            mesh = trimesh.load(src, force="mesh", process=False)
-        except Exception as exc:  # trimesh raises many types on bad files
-            raise DatasetImportError(f"{src}: cannot read the model ({exc})") from None
+    for obj_id, v in verts.items():
         cat = category_map.get(obj_id, OTHER_CATEGORY)
-        verts_by_cat.setdefault(cat, []).append(np.asarray(mesh.vertices) * METRES_PER_BOP_UNIT)
+        verts_by_cat.setdefault(cat, []).append(v)
         models[obj_id] = ModelInfo(cat, f"obj_{obj_id:06d}")
-    records.write_models_info(out, models_info)
     cats = {}
     for cat, vs in sorted(verts_by_cat.items()):
         lo, hi = cuboid_bounds(vs, coverage=0.99)
         cats[cat] = CategoryInfo(cuboid_lower=lo.tolist(), cuboid_upper=hi.tolist())
-    generator = {"name": "c2f import bop", "config": config, "seed": None, "splits": splits}
+    generator = {"name": "c2f import bop", "config": config, "seed": None, "splits": stage.splits}
     info = DatasetInfo(name=root.name, length_unit="m", categories=cats, models=models)
     info.generator = generator
-    records.write_dataset_info(out, info)
+    with stage.writing(summary) as work:
+        # Models: copied as they are (BOP mm), plus files sharing their stem (textures).
+        for f in files:
+            records.atomic_write_bytes(work / "models" / f.name, f.read_bytes())
+        records.write_models_info(work, models_info)
+        records.write_dataset_info(work, info)
+        n = _write_scenes(
+            split_dir, work, split, set(models_info), category_map, with_depth, summary
+        )
+        stage.splits[split] = {"images": summary.images, "scenes": n}
+        records.write_dataset_info(work, info)
+    return summary
 
+
+def _read_models(
+    mdir: Path, obj_ids: list[int], summary: ImportSummary
+) -> tuple[list[Path], dict[int, np.ndarray]]:
+    """(the files to copy, {obj_id: vertices (N, 3) metres}) of the models, all read and
+    checked before anything is written.
+
+    A model file resolving outside `mdir` is left out with a warning, as is a file beside it
+    (same stem) that does; its textures are not opened (the PLY is parsed from its bytes).
+
+    Raises:
+        DatasetImportError: a model file is missing or does not parse.
+    """
+    files: list[Path] = []
+    verts = {}
+    for obj_id in obj_ids:
+        name = f"obj_{obj_id:06d}.ply"
+        src = mdir / name
+        try:
+            inside(mdir, name)
+        except OutsideRoot as exc:
+            summary.skip(mdir / "models_info.json", f"unsafe path: model of obj_id {obj_id} {exc}")
+            continue
+        if not src.is_file():
+            raise DatasetImportError(f"{src}: model file of obj_id {obj_id} not found")
+        try:
+            data = src.read_bytes()
+            mesh = trimesh.load(io.BytesIO(data), file_type="ply", force="mesh", process=False)
+        except Exception as exc:  # trimesh raises many types on bad files
+            raise DatasetImportError(f"{src}: cannot read the model ({exc})") from None
+        verts[obj_id] = np.asarray(mesh.vertices) * METRES_PER_BOP_UNIT
+        for f in sorted(mdir.glob(f"{src.stem}*")):
+            try:
+                inside(mdir, f.name)
+            except OutsideRoot as exc:
+                summary.warn(f, f"unsafe path: {exc}; not copied")
+                continue
+            if f.is_file():
+                files.append(f)
+    return files, verts
+
+
+def _write_scenes(
+    split_dir: Path,
+    out: Path,
+    split: str,
+    obj_ids: set[int],
+    category_map: dict[int, str],
+    with_depth: bool,
+    summary: ImportSummary,
+) -> int:
+    """Copy the scene folders of `split_dir` into `out/split` (ids kept), resuming finished
+    ones; a bad scene is skipped with a warning naming the file. Returns the scenes present."""
     scenes = sorted(p for p in split_dir.iterdir() if p.is_dir() and p.name.isdigit())
     keep = set()
     for scene in progress(scenes, len(scenes), "import bop"):
@@ -217,13 +289,23 @@ def import_bop(
             keep.add(scene_id)
             continue
         try:
+            inside(split_dir, scene.name)
+            for name in SCENE_FILES:
+                inside(scene, name)
+        except OutsideRoot as exc:
+            summary.skip(scene, f"unsafe path: {exc}")
+            continue
+        try:
             frames = records.read_scene_labels(scene)
         except RecordError as exc:
             summary.skip(scene, f"bad annotation: {exc}")
             continue
-        bad = sorted({o.obj_id for f in frames for o in f.objects} - set(models_info))
+        bad = sorted({o.obj_id for f in frames for o in f.objects} - obj_ids)
         if bad:
-            summary.skip(scene, f"bad annotation: obj_id(s) {bad} not in models_info.json")
+            summary.skip(
+                scene,
+                f"bad annotation: obj_id(s) {bad} not in models_info.json (or model refused)",
+            )
             continue
         img_dir = _scene_images(scene)
         if img_dir is None:
@@ -242,10 +324,7 @@ def import_bop(
             summary.labelled += sum(o.cam_from_obj is not None for o in f.objects)
             summary.unlabelled += sum(o.cam_from_obj is None for o in f.objects)
     summary.removed_stale = remove_stale_scenes(out, split, keep)
-    splits[split] = {"images": summary.images, "scenes": len(keep)}
-    info.generator["splits"] = splits
-    records.write_dataset_info(out, info)
-    return summary
+    return len(keep)
 
 
 class _BadFrame(Exception):
@@ -264,14 +343,22 @@ def _copy_scene(
 ) -> int:
     """Copy one scene's images, masks (and depth) into `tmp` and write its labels.
 
-    A bad image fails the whole scene (raises _BadFrame): scene files are written together.
+    A bad image, or a file resolving outside `scene`, fails the whole scene (raises
+    _BadFrame): scene files are written together.
     """
+
+    def checked(path: Path) -> Path:
+        try:
+            return inside(scene, path.relative_to(scene))
+        except OutsideRoot as exc:
+            raise _BadFrame(scene, f"unsafe path: {exc}") from None
+
     for fr in frames:
         src = None
         for ext in IMAGE_EXTENSIONS:
             cand = img_dir / f"{fr.im_id:06d}{ext}"
             if cand.is_file():
-                src = cand
+                src = checked(cand)
                 break
         if src is None:
             raise _BadFrame(img_dir / f"{fr.im_id:06d}.png", "bad image: file not found")
@@ -285,6 +372,7 @@ def _copy_scene(
             for visible in (False, True):
                 m = records.mask_path(scene, fr.im_id, gt_id, visible)
                 if m.is_file():
+                    checked(m)
                     dst = records.mask_path(tmp, fr.im_id, gt_id, visible)
                     dst.parent.mkdir(parents=True, exist_ok=True)
                     shutil.copyfile(m, dst)
@@ -302,6 +390,7 @@ def _copy_scene(
             )
         depth_src = scene / "depth" / f"{fr.im_id:06d}.png"
         if with_depth and depth_src.is_file():
+            checked(depth_src)
             raw = cv2.imread(str(depth_src), cv2.IMREAD_UNCHANGED)
             if raw is None or raw.ndim != 2 or raw.shape != (height, width):
                 raise _BadFrame(depth_src, "bad depth: not an (H, W) image of the rgb's size")

@@ -5,6 +5,8 @@ Prints per-item warnings (naming the file) as they happen and a summary at the e
 2 for bad input, with one line on stderr naming the file or argument (a bad option, a --root
 that is not the named release, a malformed --category-map, an --out holding something else),
 found before anything is written; 1 for a failed run (nothing was imported, or writing failed).
+The import is written beside --out and renamed onto it only when the run succeeds, so after
+exit 2 or 1 --out is as it was (absent, or the earlier dataset, even with --overwrite).
 """
 
 from __future__ import annotations
@@ -52,7 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(
             "--overwrite",
             action="store_true",
-            help="replace an earlier import in --out (default: resume one with the same options)",
+            help="replace an earlier import in --out, once this one succeeds "
+            "(default: resume one with the same options)",
         )
 
     p = sub.add_parser("pascal3d", help="PASCAL3D+ release 1.1", description="Import PASCAL3D+.")
@@ -175,7 +178,10 @@ def main(argv: list[str] | None = None) -> int:
         logger.propagate = propagate
     print(summary.format())
     if summary.images == 0:
-        print(f"c2f import {args.source}: failed: nothing was imported", file=sys.stderr)
+        print(
+            f"c2f import {args.source}: failed: nothing was imported (--out left as it was)",
+            file=sys.stderr,
+        )
         return 1
     return 0
 

@@ -1,14 +1,28 @@
-"""Parts shared by the importers: errors, the run summary, OFF models, the output folder.
+"""Parts shared by the importers: errors, the run summary, OFF models, path checks and the
+output folder.
 
-Every importer writes the dataset format of docs/design.md through
-`posecore.records` (atomic files, one atomic transaction per scene folder), and follows one
-policy for an existing output folder:
+Every importer writes the dataset format of docs/design.md through `posecore.records`, and
+follows one policy for the output folder (`OutputStage`):
 
+* the import is written into a hidden sibling of --out (`.<name>.importing-<pid>`) and put in
+  place by renaming it onto --out when the run ends having imported something; a run that
+  raises, or imports nothing, removes that folder and leaves --out as it was (absent, or the
+  earlier dataset untouched, with or without `overwrite`);
 * a folder holding a dataset.json written by the same importer with the same options (the
-  source root path aside) is resumed: finished scene folders are kept, missing ones written;
-* `overwrite=True` first removes what an earlier import wrote there (dataset.json, models/ and
-  the split folders named in its dataset.json), then imports afresh;
-* anything else (other options, a non-empty folder that is not a dataset) is refused.
+  source root path aside) is resumed: its finished scene folders are kept (the staging folder
+  starts as a hard-link copy of it), missing ones written;
+* `overwrite=True` imports afresh and, on success, replaces what an earlier import wrote there
+  (dataset.json, models/ and the split folders named in its dataset.json); other files in --out
+  are kept;
+* anything else (other options, a non-empty folder that is not a dataset) is refused before
+  anything is written;
+* the staging folders of a killed run (its pid gone) are removed on the next start; an earlier
+  dataset that a killed run had moved aside is put back.
+
+Every path that a source file names (an image file name in an annotation, a name in an image
+list, a file found in a source folder that may be a symlink) is opened only through `inside`:
+it must resolve, symlinks and ".." followed, inside the folder it is relative to; otherwise
+the item is skipped with a warning naming the file that named it and the path.
 
 Scene ids are assigned from the sorted list of candidate items before any is read, so that they
 do not depend on which items turn out to be bad, and a resumed run writes the same ids.
@@ -16,10 +30,13 @@ do not depend on which items turn out to be bad, and a resumed run writes the sa
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+import re
 import shutil
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -39,6 +56,34 @@ IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg")
 class DatasetImportError(ValueError):
     """The import cannot run at all: the source is not what it should be, a requested category
     is missing, or the output folder holds something else. The message names the path."""
+
+
+class OutsideRoot(DatasetImportError):
+    """A path named by a source file resolves outside the folder it must stay in. The message
+    names the path as written and the folder."""
+
+
+def inside(root: str | os.PathLike, relative: str | os.PathLike) -> Path:
+    """`root / relative`, checked to resolve inside `root`.
+
+    Both are resolved first (symlinks and ".." followed, as the system would on opening), so an
+    absolute `relative`, a `../` escape and a symlink in `root` pointing elsewhere are refused;
+    `root` itself may be a symlink. The path need not exist. Returns the joined (unresolved)
+    path: opening it opens the checked file (unless the tree changes in between).
+
+    Raises:
+        OutsideRoot: the path resolves outside `root` (or cannot be resolved: a symlink loop,
+            a NUL byte).
+    """
+    root = Path(root)
+    path = root / relative
+    try:
+        real_root, real = root.resolve(), path.resolve()
+    except (OSError, RuntimeError, ValueError) as exc:  # loops, NUL bytes
+        raise OutsideRoot(f"path {str(relative)!r} cannot be resolved in {root} ({exc})") from None
+    if not real.is_relative_to(real_root):
+        raise OutsideRoot(f"path {str(relative)!r} resolves outside {root}")
+    return path
 
 
 @dataclass
@@ -248,17 +293,98 @@ def json_scalar(value: Any) -> Any:
 # --------------------------------------------------------------------------- output folder
 
 
-def prepare_output(out: Path, config: dict[str, Any], overwrite: bool) -> dict[str, Any]:
-    """Check (or clear, with overwrite) the output folder; return the split statistics of an
-    earlier compatible import ({} for a fresh one).
+_STAGING_RE = r"\.{name}\.(importing|replaced)-(\d+)"
 
-    `config` is this run's importer options; it is compared, the "root" entries aside (a moved
-    source is still the same source), with the one in an existing dataset.json.
+
+class OutputStage:
+    """The output folder of one import run: checked when made, written through `writing`.
+
+    Making one checks --out (nothing is written but the recovery of a killed run, below):
+
+    * absent, or an empty folder: a fresh import;
+    * holding a dataset.json of the same importer and options ("root" entries aside: a moved
+      source is still the same source): resumed, `splits` holds its split statistics;
+    * with `overwrite`, any earlier dataset: imported afresh, replaced on success;
+    * else refused (DatasetImportError naming the file).
+
+    Before that, what a killed run of ours left beside --out is cleared: staging folders
+    `.<name>.importing-<pid>` whose process is gone are removed, and a `.<name>.replaced-<pid>`
+    (an earlier dataset moved aside in the last step of a run) is put back when --out is
+    missing, else removed. Only one import should write a given --out at a time, and --out
+    must be renameable within its parent folder (not a mount point).
     """
-    out = Path(out)
+
+    def __init__(self, out: str | os.PathLike, config: dict[str, Any], overwrite: bool):
+        self.out = Path(out)
+        # Where the dataset folder really is (a symlinked --out is followed): the staging
+        # folder is its sibling, on the same filesystem, so that the final rename is atomic.
+        self.target = Path(os.path.realpath(self.out))
+        _recover_killed_runs(self.target)
+        self.splits, self._replaced = _check_output(self.out, config, overwrite)
+
+    @contextlib.contextmanager
+    def writing(self, summary: ImportSummary) -> Iterator[Path]:
+        """Yield the staging folder to write the whole dataset into.
+
+        It starts as a copy of an existing --out (hard links where the filesystem allows; the
+        importers replace files, never write into them, so --out is not changed through the
+        links) without the parts an overwrite replaces. When the block ends and
+        `summary.images` > 0, the staging folder is renamed onto --out (an existing --out is
+        moved aside first and removed after). When the block raises, or imported nothing,
+        the staging folder and any parent folders made for it are removed and --out is left as
+        it was.
+        """
+        parent = self.target.parent
+        made = [d for d in (parent, *parent.parents) if not d.exists()]
+        work = parent / f".{self.target.name}.importing-{os.getpid()}"
+        committed = False
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+            if work.exists():  # left by a dead process that had our pid
+                shutil.rmtree(work)
+            if self.target.is_dir():
+                skip = self._replaced
+
+                def ignore(folder: str, names: list[str]) -> set[str]:
+                    return skip & set(names) if Path(folder) == self.target else set()
+
+                shutil.copytree(
+                    self.target, work, symlinks=True, ignore=ignore, copy_function=_link_or_copy
+                )
+            else:
+                work.mkdir()
+            yield work
+            if summary.images > 0:
+                self._commit(work)
+                committed = True
+        finally:
+            if not committed:
+                shutil.rmtree(work, ignore_errors=True)
+                for d in made:  # innermost first
+                    with contextlib.suppress(OSError):
+                        d.rmdir()
+
+    def _commit(self, work: Path) -> None:
+        target = self.target
+        if not os.path.lexists(target):
+            os.rename(work, target)
+            return
+        aside = target.with_name(f".{target.name}.replaced-{os.getpid()}")
+        os.rename(target, aside)
+        try:
+            os.rename(work, target)
+        except BaseException:
+            os.rename(aside, target)
+            raise
+        shutil.rmtree(aside, ignore_errors=True)
+
+
+def _check_output(out: Path, config: dict[str, Any], overwrite: bool) -> tuple[dict, set[str]]:
+    """(split statistics of an earlier import to resume ({} if none), names in `out` that this
+    run replaces (dataset.json, models/, the recorded splits with `overwrite`; none else))."""
     info_path = out / "dataset.json"
     if not out.exists():
-        return {}
+        return {}, set()
     if not out.is_dir():
         raise DatasetImportError(f"{out}: --out exists and is not a folder")
     if not info_path.exists():
@@ -267,7 +393,7 @@ def prepare_output(out: Path, config: dict[str, Any], overwrite: bool) -> dict[s
                 f"{out}: --out is not empty and holds no dataset.json; "
                 "choose an empty or new folder"
             )
-        return {}
+        return {}, set()
     try:
         old = records.read_dataset_info(out)
         old_gen = old.generator if isinstance(old.generator, dict) else {}
@@ -275,9 +401,16 @@ def prepare_output(out: Path, config: dict[str, Any], overwrite: bool) -> dict[s
         if not overwrite:
             raise DatasetImportError(f"{exc}; use --overwrite to replace it") from None
         old_gen = {}
+    splits = old_gen.get("splits") if isinstance(old_gen.get("splits"), dict) else {}
     if overwrite:
-        _clear_output(out, old_gen)
-        return {}
+        # Only child folders of out listed as splits (never a crafted "..", nor a symlink).
+        recorded = {str(n) for n in splits}
+        names = {
+            p.name
+            for p in out.iterdir()
+            if p.name in recorded and p.is_dir() and not p.is_symlink()
+        }
+        return {}, {"dataset.json", "models", *names}
 
     def strip(c: Any) -> Any:
         return {k: v for k, v in c.items() if "root" not in k} if isinstance(c, dict) else c
@@ -288,21 +421,47 @@ def prepare_output(out: Path, config: dict[str, Any], overwrite: bool) -> dict[s
             f"{strip(old_gen.get('config'))}); this run has {strip(config)}. "
             "Use a new --out or --overwrite"
         )
-    splits = old_gen.get("splits")
-    return dict(splits) if isinstance(splits, dict) else {}
+    return dict(splits), set()
 
 
-def _clear_output(out: Path, generator: dict[str, Any]) -> None:
-    """Remove what an import wrote in `out`: dataset.json, models/, the recorded splits."""
-    splits = generator.get("splits") if isinstance(generator.get("splits"), dict) else {}
-    for name in splits:
-        p = out / str(name)
-        # Only plain child folders of out: never follow a crafted "../" split name.
-        if p.parent == out and p.is_dir() and not p.is_symlink():
-            shutil.rmtree(p)
-    if (out / "models").is_dir():
-        shutil.rmtree(out / "models")
-    (out / "dataset.json").unlink(missing_ok=True)
+def _link_or_copy(src: str, dst: str) -> None:
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return False  # a leftover under our pid is from a dead process
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # e.g. another user's process: alive
+        return True
+    return True
+
+
+def _recover_killed_runs(target: Path) -> None:
+    """Clear what killed runs of ours left beside `target` (see OutputStage)."""
+    parent = target.parent
+    if not parent.is_dir():
+        return
+    pattern = re.compile(_STAGING_RE.format(name=re.escape(target.name)))
+    stale: dict[str, list[Path]] = {"importing": [], "replaced": []}
+    for p in sorted(parent.iterdir()):
+        m = pattern.fullmatch(p.name)
+        if m and p.is_dir() and not p.is_symlink() and not _alive(int(m[2])):
+            stale[m[1]].append(p)
+    for p in stale["replaced"]:
+        if not os.path.lexists(target):
+            os.rename(p, target)
+            logger.warning("%s: put back from %s, left by an interrupted import", target, p.name)
+        else:
+            shutil.rmtree(p, ignore_errors=True)
+    for p in stale["importing"]:
+        shutil.rmtree(p, ignore_errors=True)
 
 
 def existing_scene(out: Path, split: str, scene_id: int) -> bool:

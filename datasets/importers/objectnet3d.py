@@ -9,23 +9,19 @@ CAD/off/<cls>/NN.off, Image_sets/<split>.txt) and its default viewport.
 from __future__ import annotations
 
 import os
+from functools import partial
 from pathlib import Path
 
-from datasets.importers.common import (
-    DatasetImportError,
-    ImportSummary,
-    prepare_output,
-)
+from datasets.importers.common import DatasetImportError, ImportSummary
 from datasets.importers.pascal3d import (
-    Context,
     Item,
+    Release,
+    Source,
     check_split,
-    finish,
-    load_cad_table,
+    import_records,
     read_list,
     relative_name,
     run_items,
-    write_models_and_info,
 )
 
 #: ObjectNet3D toolbox default viewport (its show_pose_annotations.m).
@@ -73,6 +69,7 @@ def import_objectnet3d(
     if not cats:
         raise DatasetImportError(f"{root / 'CAD' / 'off'}: no category folders")
     ann_dir = root / "Annotations"
+    list_path = None
     if split == "all":
         names = sorted(p.stem for p in ann_dir.glob("*.mat"))
         source_list = "all"
@@ -85,21 +82,12 @@ def import_objectnet3d(
             )
         names = sorted(set(read_list(list_path)))
         source_list = relative_name(list_path, root)
-    items = [Item(n, ((ann_dir / f"{n}.mat", None),), (root / "Images",)) for n in names]
+    items = [
+        Item(n, (Source(ann_dir, f"{n}.mat", None, list_path),), (root / "Images",)) for n in names
+    ]
     config = {"importer": "objectnet3d", "root": str(root.resolve()), "categories": cats}
-    splits = prepare_output(out, config, overwrite)
-    summary = ImportSummary("objectnet3d", str(out), split)
-    table = load_cad_table(root / "CAD" / "off", all_cats, cats, summary)
-    name, unit = "objectnet3d", "objectnet3d_cad_unit"
-    generator = {
-        "name": "c2f import objectnet3d",
-        "config": config,
-        "seed": None,
-        "approximate_models": True,
-        "splits": splits,
-    }
-    write_models_and_info(out, table, name, unit, generator)
-    ctx = Context(root, "objectnet3d", table, frozenset(cats), OBJECTNET3D_VIEWPORT, summary, True)
-    run_items(items, ctx, out, split)
-    finish(out, table, name, unit, generator, splits, split, summary, source_list)
-    return summary
+    name = "objectnet3d"  # importer, dataset name and release ("objectnet3d_cad_unit")
+    # quiet_empty: most images hold none of the chosen categories.
+    release = Release(name, name, name, root, root / "CAD" / "off", OBJECTNET3D_VIEWPORT, True)
+    write = partial(run_items, items)
+    return import_records(release, out, split, cats, config, overwrite, source_list, write)

@@ -31,6 +31,7 @@ from __future__ import annotations
 import os
 import re
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -38,9 +39,10 @@ import numpy as np
 from datasets.importers.common import (
     DatasetImportError,
     ImportSummary,
+    OutsideRoot,
     existing_scene,
     gt_info_from_masks,
-    prepare_output,
+    inside,
     progress,
     remove_stale_scenes,
 )
@@ -50,15 +52,15 @@ from datasets.importers.pascal3d import (
     Context,
     Converted,
     Item,
+    Release,
     Skip,
+    Source,
     check_split,
     convert_item,
-    finish,
-    load_cad_table,
+    import_records,
     pascal3d_categories,
     relative_name,
     unprefixed,
-    write_models_and_info,
 )
 from posecore import records
 
@@ -204,20 +206,17 @@ def import_occluded_pascal3d(
         "levels": sorted(levels) if levels else None,
         "bg_levels": sorted(bg_levels) if bg_levels else None,
     }
-    splits = prepare_output(out, config, overwrite)
-    summary = ImportSummary("occluded-pascal3d", str(out), split)
-    all_cats = sorted(p.name for p in (p3d / "CAD").iterdir() if p.is_dir())
-    table = load_cad_table(p3d / "CAD", all_cats, cats, summary)
-    name, unit = "occluded-pascal3d", "pascal3d_cad_unit"
-    generator = {
-        "name": "c2f import occluded-pascal3d",
-        "config": config,
-        "seed": None,
-        "approximate_models": True,
-        "splits": splits,
-    }
-    write_models_and_info(out, table, name, unit, generator)
-    ctx = Context(p3d, "pascal3d", table, frozenset(cats), PASCAL3D_VIEWPORT, summary, False)
+    name = "occluded-pascal3d"
+    release = Release(name, name, "pascal3d", p3d, p3d / "CAD", PASCAL3D_VIEWPORT)
+    write = partial(_write_scenes, items, root)
+    return import_records(release, out, split, cats, config, overwrite, "annotations/*.npz", write)
+
+
+def _write_scenes(
+    items: list[tuple[str, int, int, str, Path]], root: Path, ctx: Context, out: Path, split: str
+) -> None:
+    """One scene per (folder, .npz) item (scene_id = index), resuming finished ones."""
+    summary = ctx.summary
     keep = set()
     for scene_id, (cls, fg, bg, folder, npz) in enumerate(
         progress(items, len(items), "import occluded-pascal3d")
@@ -227,7 +226,7 @@ def import_occluded_pascal3d(
             keep.add(scene_id)
             continue
         try:
-            conv, full, visible = _convert(root, p3d, ctx, cls, fg, bg, folder, npz)
+            conv, full, visible = _convert(root, ctx, cls, fg, bg, folder, npz)
         except Skip as s:
             summary.skip(s.path, s.reason)
             continue
@@ -245,27 +244,33 @@ def import_occluded_pascal3d(
         else:
             summary.labelled += 1
     summary.removed_stale = remove_stale_scenes(out, split, keep)
-    finish(out, table, name, unit, generator, splits, split, summary, "annotations/*.npz")
-    return summary
 
 
 def _convert(
-    root: Path, p3d: Path, ctx: Context, cls: str, fg: int, bg: int, folder: str, npz: Path
+    root: Path, ctx: Context, cls: str, fg: int, bg: int, folder: str, npz: Path
 ) -> tuple[Converted, np.ndarray, np.ndarray]:
-    """The converted image with its (full, visible) masks (H, W) bool; raises Skip."""
+    """The converted image with its (full, visible) masks (H, W) bool; raises Skip.
+
+    The .npz must resolve inside its level folder, the PASCAL3D+ annotation it names inside
+    Annotations/<cls>_imagenet/ and the image inside images/<folder>/ (common.inside).
+    """
     try:
+        inside(npz.parent, npz.name)  # a symlink out of the level folder
         ann = load_occlusion_annotation(npz)
+    except OutsideRoot as exc:
+        raise Skip(npz, f"unsafe path: {exc}") from None
     except AnnotationError as exc:
         raise Skip(npz, f"bad annotation: {unprefixed(exc, npz)}") from None
     # `source` is a path on the authors' machine; only its file name links to PASCAL3D+.
     stem = Path(ann.source.replace("\\", "/")).stem or npz.stem
-    mat = p3d / "Annotations" / f"{cls}_imagenet" / f"{stem}.mat"
-    item = Item(stem, ((mat, frozenset({cls})),), (root / "images" / folder,))
+    ann_dir = ctx.root / "Annotations" / f"{cls}_imagenet"
+    source = Source(ann_dir, f"{stem}.mat", frozenset({cls}), named_by=npz)
+    item = Item(stem, (source,), (root / "images" / folder,))
     conv = convert_item(item, ctx)
     frame = conv.frame
     if len(frame.objects) != 1:
         raise Skip(
-            mat,
+            ann_dir / source.name,
             f"ambiguous: {len(frame.objects)} objects of {cls!r} for one object mask ({npz.name})",
         )
     if ann.mask.shape != (conv.height, conv.width):

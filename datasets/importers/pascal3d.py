@@ -43,6 +43,11 @@ Conventions decided here (each written once):
   azimuth_coarse / elevation_coarse and a missing focal / viewport to 1 / the release's
   viewport (recorded in extra["pascal3d_defaults"]); a labelled viewpoint without theta, px
   or py is a bad annotation: the object is kept unlabelled with a warning.
+* Paths: a record's filename, an image list's name and any file found in a release folder
+  (which may be a symlink) are opened only if they resolve inside the folder they are
+  relative to (Images/<cls>_<subset>/, Annotations/<cls>_<subset>/, CAD/<cls>/;
+  common.inside); otherwise the image is skipped (a CAD model ignored) with a warning naming
+  the file that named the path, and the path.
 * scene_gt_c2f.json keeps extra["pascal3d_raw"] (the viewpoint as in the file: degrees,
   1-based px, py), extra["pascal3d_object"] (class, cad_index, bbox as in the file and
   bbox_xywh 0-based, truncated, occluded, difficult) and extra["source"] (files, relative to
@@ -54,7 +59,9 @@ from __future__ import annotations
 import math
 import os
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -64,10 +71,12 @@ import scipy.io
 from datasets.importers.common import (
     DatasetImportError,
     ImportSummary,
+    OutputStage,
+    OutsideRoot,
     existing_scene,
     find_image,
+    inside,
     json_scalar,
-    prepare_output,
     progress,
     read_image_file,
     read_off,
@@ -332,14 +341,20 @@ def load_cad_table(
 ) -> CadTable:
     """Read `cad_dir/<cls>/NN.off` for the imported categories.
 
-    A model that fails to read is skipped with a warning (its objects get the "instance
-    unknown" id); a category without any readable model is an error (no cuboid).
+    A model that fails to read, or that resolves outside `cad_dir/<cls>/` (a symlink), is
+    skipped with a warning (its objects get the "instance unknown" id); a category without
+    any readable model is an error (no cuboid).
     """
     ranks = {c: i + 1 for i, c in enumerate(sorted(all_categories))}
     models: dict[str, dict[int, tuple[np.ndarray, np.ndarray]]] = {}
     for cat in categories:
         models[cat] = {}
         for p in sorted((cad_dir / cat).glob("*.off")):
+            try:
+                inside(cad_dir / cat, p.name)
+            except OutsideRoot as exc:
+                summary.warn(p, f"unsafe path: {exc}; ignored")
+                continue
             if not p.stem.isdigit() or int(p.stem) < 1:
                 summary.warn(p, "not a CAD model name NN.off; ignored")
                 continue
@@ -397,12 +412,24 @@ def write_models_and_info(
 
 
 @dataclass(frozen=True)
+class Source:
+    """One annotation file of an item: `folder / name`, opened only if it resolves inside
+    `folder`; `take` = the categories to take from it (None = every imported category);
+    `named_by` = the file that named it (an image list, an occlusion .npz), for warnings."""
+
+    folder: Path
+    name: str
+    take: frozenset[str] | None = None
+    named_by: Path | None = None
+
+
+@dataclass(frozen=True)
 class Item:
-    """One candidate image: its annotation files (each with the categories to take from it,
-    None = every imported category) and the folders the image may be in."""
+    """One candidate image: its annotation files and the folders the image may be in (its
+    record's file name must resolve inside the folder it is found in)."""
 
     name: str
-    sources: tuple[tuple[Path, frozenset[str] | None], ...]
+    sources: tuple[Source, ...]
     image_dirs: tuple[Path, ...]
 
 
@@ -449,18 +476,32 @@ def unprefixed(exc: Exception, path: Path) -> str:
 
 
 def convert_item(item: Item, ctx: Context) -> Converted:
-    """Convert one image and its annotations; raises Skip for a bad item."""
+    """Convert one image and its annotations; raises Skip for a bad item.
+
+    No file outside the item's folders is read: an annotation file, or the image its record
+    names, that resolves outside its folder (`common.inside`) skips the item, naming the file
+    that named the path and the path.
+    """
     recs = []
-    for mat, take in item.sources:
+    for src in item.sources:
         try:
-            recs.append((load_record(mat), take))
+            mat = inside(src.folder, src.name)
+        except OutsideRoot as exc:
+            raise Skip(src.named_by or src.folder / src.name, f"unsafe path: {exc}") from None
+        try:
+            recs.append((load_record(mat), src.take))
         except AnnotationError as exc:
             raise Skip(mat, f"bad annotation: {unprefixed(exc, mat)}") from None
     first = recs[0][0]
     img_path = None
     for folder in item.image_dirs:
-        cand = folder / first.filename
-        img_path = cand if cand.is_file() else find_image(folder, Path(first.filename).stem)
+        try:
+            img_path = inside(folder, first.filename)
+            if not img_path.is_file():  # the same name with another extension, if any
+                found = find_image(folder, Path(first.filename).stem)
+                img_path = None if found is None else inside(folder, found.name)
+        except OutsideRoot as exc:
+            raise Skip(first.path, f"unsafe path: record.filename {exc}") from None
         if img_path is not None:
             break
     if img_path is None:
@@ -586,20 +627,85 @@ def check_split(split: str) -> None:
         raise DatasetImportError(f"--split: expected a plain folder name, got {split!r}")
 
 
-def finish(
+@dataclass(frozen=True)
+class Release:
+    """What differs between the imports of the record format (PASCAL3D+, ObjectNet3D,
+    OccludedPASCAL3D+ labelled from PASCAL3D+).
+
+    Attributes:
+        importer: the `c2f import` source name (summary, generator "c2f import <importer>").
+        name: dataset.json's name.
+        dataset: the release whose annotations are read, "pascal3d" or "objectnet3d":
+            extra["source"]["dataset"] of each object, and the CAD unit (length_unit).
+        root: that release's folder (extra["source"] paths are relative to it).
+        cad_dir: the folder of its category folders of NN.off models.
+        default_viewport: the release toolbox's viewport, for records without one.
+        quiet_empty: images holding none of the chosen categories are passed over silently.
+    """
+
+    importer: str
+    name: str
+    dataset: str
+    root: Path
+    cad_dir: Path
+    default_viewport: float
+    quiet_empty: bool = False
+
+    @property
+    def length_unit(self) -> str:
+        return f"{self.dataset}_cad_unit"
+
+
+def import_records(
+    release: Release,
     out: Path,
-    table: CadTable,
-    name: str,
-    unit: str,
-    generator: dict[str, Any],
-    splits: dict[str, Any],
     split: str,
-    summary: ImportSummary,
+    categories: list[str],
+    config: dict[str, Any],
+    overwrite: bool,
     source_list: str,
-) -> None:
-    splits[split] = {"images": summary.images, "list": source_list}
-    generator["splits"] = splits
-    write_models_and_info(out, table, name, unit, generator, with_models=False)
+    write_split: Callable[[Context, Path, str], None],
+) -> ImportSummary:
+    """Import the `categories` of `release` into split `split` of `out`, the scenes written
+    by `write_split`.
+
+    Checks `out` against `config` (the importer options, recorded as generator.config) and
+    reads the CAD models before writing anything (either may raise DatasetImportError);
+    then, in the staging folder of `out` (common.OutputStage: put in place only when the
+    split has images, else `out` is left as it was), writes models/ and dataset.json, calls
+    `write_split(ctx, folder, split)` to write the split's scenes and count them in
+    `ctx.summary`, and rewrites dataset.json with the split's statistics (`source_list` names
+    the image lists read).
+    """
+    stage = OutputStage(out, config, overwrite)
+    summary = ImportSummary(release.importer, str(out), split)
+    all_cats = sorted(p.name for p in release.cad_dir.iterdir() if p.is_dir())
+    table = load_cad_table(release.cad_dir, all_cats, categories, summary)
+    generator = {
+        "name": f"c2f import {release.importer}",
+        "config": config,
+        "seed": None,
+        # The CAD models are a few shapes per category aligned by annotators, not the
+        # instances: `c2f check` judges their projections with a looser IoU.
+        "approximate_models": True,
+        "splits": stage.splits,
+    }
+    info = (table, release.name, release.length_unit, generator)
+    with stage.writing(summary) as folder:
+        write_models_and_info(folder, *info)
+        ctx = Context(
+            release.root,
+            release.dataset,
+            table,
+            frozenset(categories),
+            release.default_viewport,
+            summary,
+            release.quiet_empty,
+        )
+        write_split(ctx, folder, split)
+        stage.splits[split] = {"images": summary.images, "list": source_list}
+        write_models_and_info(folder, *info, with_models=False)
+    return summary
 
 
 # --------------------------------------------------------------------------- PASCAL3D+
@@ -664,7 +770,10 @@ def import_pascal3d(
         overwrite: replace an earlier import in `out`.
 
     Returns:
-        The run's ImportSummary (bad items are skipped with a warning naming the file).
+        The run's ImportSummary (bad items are skipped with a warning naming the file; an
+        image or annotation path resolving outside its folder is a bad item). `out` is written
+        through common.OutputStage: complete when the run ends having imported some image,
+        else left as it was.
 
     Raises:
         DatasetImportError: `root` is not a PASCAL3D+ release, a category or a list is
@@ -673,11 +782,11 @@ def import_pascal3d(
     root, out = Path(root), Path(out)
     check_split(split)
     cats = pascal3d_categories(root, subset, categories)
-    all_cats = sorted(p.name for p in (root / "CAD").iterdir() if p.is_dir())
-    by_name: dict[str, list[tuple[Path, str]]] = defaultdict(list)
+    by_name: dict[str, list[tuple[Source, str]]] = defaultdict(list)
     lists = []
     for cat in cats:
         ann_dir = root / "Annotations" / f"{cat}_{subset}"
+        list_path = None
         if split == "all":
             names = sorted(p.stem for p in ann_dir.glob("*.mat"))
         else:
@@ -690,36 +799,22 @@ def import_pascal3d(
             lists.append(relative_name(list_path, root))
             names = read_list(list_path)
         for n in names:
-            mat = ann_dir / f"{n}.mat"
             # VOC lists name every VOC image; only those showing the class have an annotation.
-            if subset == "pascal" and not mat.is_file():
+            if subset == "pascal" and not (ann_dir / f"{n}.mat").is_file():
                 continue
-            by_name[n].append((mat, cat))
+            by_name[n].append((Source(ann_dir, f"{n}.mat", frozenset({cat}), list_path), cat))
     items = [
         Item(
             name=n,
-            sources=tuple((m, frozenset({c})) for m, c in by_name[n]),
+            sources=tuple(src for src, _ in by_name[n]),
             image_dirs=tuple(root / "Images" / f"{c}_{subset}" for _, c in by_name[n]),
         )
         for n in sorted(by_name)
     ]
     config = {"importer": "pascal3d", "root": str(root.resolve()), "subset": subset}
     config["categories"] = cats
-    splits = prepare_output(out, config, overwrite)
-    summary = ImportSummary("pascal3d", str(out), split)
-    table = load_cad_table(root / "CAD", all_cats, cats, summary)
-    name, unit = f"pascal3d-{subset}", "pascal3d_cad_unit"
-    generator = {
-        "name": "c2f import pascal3d",
-        "config": config,
-        "seed": None,
-        # The CAD models are a few shapes per category aligned by annotators, not the
-        # instances: `c2f check` judges their projections with a looser IoU.
-        "approximate_models": True,
-        "splits": splits,
-    }
-    write_models_and_info(out, table, name, unit, generator)
-    ctx = Context(root, "pascal3d", table, frozenset(cats), PASCAL3D_VIEWPORT, summary, False)
-    run_items(items, ctx, out, split)
-    finish(out, table, name, unit, generator, splits, split, summary, ",".join(lists) or "all")
-    return summary
+    release = Release(
+        "pascal3d", f"pascal3d-{subset}", "pascal3d", root, root / "CAD", PASCAL3D_VIEWPORT
+    )
+    write, source_list = partial(run_items, items), ",".join(lists) or "all"
+    return import_records(release, out, split, cats, config, overwrite, source_list, write)
