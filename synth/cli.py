@@ -6,15 +6,46 @@
 
 Re-running with the same arguments resumes: finished scenes are kept, unfinished ones redone.
 Loads no torch; bpy only in the worker processes.
+
+Exit codes: 0 done; 2 bad input, one line naming the argument, field or file, nothing written
+(a --split that is not a plain name or is `models`; an --out that is a file, a non-empty folder
+without a `c2f synth` dataset, or a dataset made with another config or seed); 1 a failed run
+(a worker died); 130, 143, 129 after SIGINT, SIGTERM, SIGHUP: the workers are killed, finished
+scenes are kept and the same command resumes. Workers die with this process, SIGKILL included.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
+import threading
 
 from synth.config import ConfigError, load_config
+
+#: signals that stop a run cleanly; the exit code is 128 + the signal number
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+class Interrupted(BaseException):
+    """Raised in the main thread by STOP_SIGNALS while `c2f synth` runs."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _on_stop_signal(signum, frame) -> None:
+    for s in STOP_SIGNALS:  # a second signal must not interrupt the clean-up
+        signal.signal(s, signal.SIG_IGN)
+    raise Interrupted(signum)
+
+
+def _install_stop_handlers() -> dict:
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {s: signal.signal(s, _on_stop_signal) for s in STOP_SIGNALS}
 
 
 def _resolution(text: str) -> tuple[int, int]:
@@ -68,17 +99,33 @@ def main(argv: list[str] | None = None) -> int:
         "categories": args.categories.split(",") if args.categories else None,
         "occlusion.level": args.occlusion_level,
     }
+    previous = _install_stop_handlers()
     try:
         cfg = load_config(args.config, overrides)
-        from synth.pipeline import run
+        from synth.pipeline import WorkerDied, run
 
-        summary = run(
-            cfg, args.out, args.scenes, args.seed, args.workers, args.split, args.shard,
-            progress=not args.quiet,
-        )  # fmt: skip
+        try:
+            summary = run(
+                cfg, args.out, args.scenes, args.seed, args.workers, args.split, args.shard,
+                progress=not args.quiet,
+            )  # fmt: skip
+        except WorkerDied as exc:
+            print(f"c2f synth: {exc}", file=sys.stderr)
+            return 1
     except (ConfigError, ValueError) as exc:
         print(f"c2f synth: {exc}", file=sys.stderr)
         return 2
+    except (Interrupted, KeyboardInterrupt) as exc:
+        signum = exc.signum if isinstance(exc, Interrupted) else int(signal.SIGINT)
+        print(
+            f"c2f synth: stopped by {signal.Signals(signum).name}; finished scenes are kept: "
+            "re-run the same command to resume",
+            file=sys.stderr,
+        )
+        return 128 + signum
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
     s = summary
     print(
         f"c2f synth: {s.rendered} rendered, {s.skipped_existing} already there, {s.dropped} "

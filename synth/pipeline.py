@@ -6,13 +6,25 @@ fresh layout from `synth.sampler`) until one meets the requested occlusion level
 `MAX_LAYOUTS` times, else it is dropped and counted. A finished scene is a complete folder
 (written by posecore.records.scene_transaction), so re-running the same command skips it and
 redoes only unfinished ones; `--shard I/N` renders scenes with i % N == I.
+
+Interruption: workers die with the parent however it ends (die_with_parent: SIGKILL too); an
+exception or signal in the parent kills them at once. A kill leaves hidden half-written scene
+folders and, in the system temp folder, `c2f-synth-<pid>` (the workers' temporary files,
+Blender's included); the next run removes both. A kill while a new dataset's header is written
+leaves HEADER_MARKER, so the next run writes the header again instead of refusing the folder.
 """
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing as mp
 import os
+import re
 import shutil
+import signal
+import sys
+import tempfile
+import threading
 import time
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -30,6 +42,15 @@ from synth.spec import SceneResult
 
 MAX_LAYOUTS = 3
 GENERATOR_NAME = "c2f synth"
+#: allowed split names: a plain folder name beside models/ (no path, no dot)
+SPLIT_NAME = re.compile(r"[A-Za-z0-9_-]+")
+#: hidden file in --out while a new dataset's header (models/, dataset.json) is being written:
+#: a folder holding it and no dataset.json is one of ours left by a killed run, not the user's
+HEADER_MARKER = ".c2f-synth-header.incomplete"
+#: per-run folder of the workers' temporary files (Blender's blender_* session folders, label
+#: EXRs): <system tmp>/c2f-synth-<parent pid>/<worker pid>/, removed at the end of the run,
+#: and by a later run once its parent process is gone (a killed run)
+TMP_PREFIX = "c2f-synth-"
 
 
 @dataclass
@@ -115,7 +136,58 @@ def silence_stdout() -> None:
     os.close(devnull)
 
 
-def _init_worker(cfg: SynthConfig, base_seed: int, out: str, split: str, threads: int) -> None:
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _watch_parent(parent_pid: int, period: float = 1.0) -> None:
+    while True:
+        time.sleep(period)
+        if os.getppid() != parent_pid:
+            os.kill(os.getpid(), signal.SIGKILL)
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """Make this (worker) process die when its parent process `parent_pid` does, however the
+    parent ends (SIGKILL included): on Linux the kernel sends SIGKILL at the parent's death
+    (prctl PR_SET_PDEATHSIG); a parent that died before that was set is caught by the check
+    right after it (this process was reparented already); a daemon thread also polls the
+    parent id every second (the only guard where prctl does not exist)."""
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # no libc prctl: the thread below still guards
+            pass
+    if os.getppid() != parent_pid:
+        os.kill(os.getpid(), signal.SIGKILL)
+    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+
+
+def _use_tmpdir(path: Path) -> None:
+    """Point this process's temporary files (Python's tempfile and Blender's blender_*
+    session folder, which bpy makes under $TMPDIR when it is imported) at `path`."""
+    path.mkdir(parents=True, exist_ok=True)
+    for var in ("TMPDIR", "TEMP", "TMP"):
+        os.environ[var] = str(path)
+    tempfile.tempdir = str(path)
+
+
+def _init_worker(
+    cfg: SynthConfig,
+    base_seed: int,
+    out: str,
+    split: str,
+    threads: int,
+    parent_pid: int | None = None,
+    tmp_root: str | None = None,
+) -> None:
+    # The parent alone handles Ctrl-C (the terminal sends SIGINT to the whole process group)
+    # and stops its workers itself; a worker must not die with a traceback of its own.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if parent_pid is not None:
+        die_with_parent(parent_pid)
+    if tmp_root is not None:
+        _use_tmpdir(Path(tmp_root) / str(os.getpid()))
     silence_stdout()
     from posecore.textures import TextureSource
     from synth.blender import passes  # noqa: F401  (imports bpy: worker processes only)
@@ -134,6 +206,7 @@ def _init_worker(cfg: SynthConfig, base_seed: int, out: str, split: str, threads
         textures=TextureSource.from_path(cfg.textures) if cfg.textures else TextureSource.builtin(),
     )
     del passes
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # in case importing bpy set a handler
 
 
 def _render_one(scene_id: int):
@@ -160,13 +233,177 @@ def _render_one(scene_id: int):
 # ------------------------------------------------------------------------- parent process
 
 
-def _clean_stale(split_dir: Path) -> None:
-    """Remove half-written scene folders of a killed run (hidden temp folders)."""
+class WorkerDied(RuntimeError):
+    """A Blender worker process died (a crash, or killed from outside): the run stops."""
+
+
+def check_split(split: str) -> None:
+    """Refuse a split name that is not a plain folder name beside models/ (ValueError)."""
+    if not SPLIT_NAME.fullmatch(split) or split == "models":
+        raise ValueError(
+            f"--split: expected a name of letters, digits, '_' and '-' other than 'models', "
+            f"got {split!r}"
+        )
+
+
+def _hidden_scene_id(name: str) -> int | None:
+    """The scene id of a hidden folder left by posecore.records.scene_transaction (a
+    half-written `.<scene>.<random>.tmp`, or a replaced `.<scene>.old-<pid>`), else None."""
+    m = re.fullmatch(r"\.(\d+)\.(?:.+\.tmp|old-\d+)", name)
+    return int(m.group(1)) if m else None
+
+
+def _clean_stale(split_dir: Path, shard: tuple[int, int] = (0, 1)) -> None:
+    """Remove half-written scene folders of a killed run (hidden temp folders) of this shard's
+    scenes; other shards may be writing theirs into the same split folder right now."""
     if not split_dir.is_dir():
         return
+    index, count = shard
     for p in split_dir.iterdir():
-        if p.name.startswith(".") and (p.name.endswith(".tmp") or ".old-" in p.name):
+        sid = _hidden_scene_id(p.name)
+        if sid is not None and sid % count == index:
             shutil.rmtree(p, ignore_errors=True)
+
+
+def _remove_tmp_files(folder: Path, pattern: str, min_age_s: float = 0.0) -> None:
+    """Remove hidden temporaries of posecore.records.atomic_write_bytes left by a kill."""
+    if not folder.is_dir():
+        return
+    now = time.time()
+    for p in folder.glob(pattern):
+        try:
+            if p.is_file() and now - p.stat().st_mtime >= min_age_s:
+                p.unlink()
+        except OSError:
+            pass
+
+
+def _pid_alive(pid: int) -> bool:
+    """Whether process `pid` runs (a zombie, dead but not yet reaped, counts as gone)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return True
+    return stat.rsplit(")", 1)[-1].split()[:1] != ["Z"]
+
+
+def clean_stale_tmp(base: str | Path | None = None) -> list[Path]:
+    """Remove this user's `c2f-synth-<pid>` worker temp folders (see TMP_PREFIX) under the
+    system temp folder (or `base`) whose run is gone, e.g. killed; returns them."""
+    base = Path(base if base is not None else tempfile.gettempdir())
+    removed: list[Path] = []
+    try:
+        entries = list(base.iterdir())
+    except OSError:
+        return removed
+    for p in entries:
+        m = re.fullmatch(re.escape(TMP_PREFIX) + r"(\d+)", p.name)
+        if m is None or int(m.group(1)) == os.getpid():
+            continue
+        try:
+            st = p.lstat()
+        except OSError:
+            continue
+        if not p.is_dir() or p.is_symlink() or st.st_uid != os.getuid():
+            continue
+        if not _pid_alive(int(m.group(1))):
+            shutil.rmtree(p, ignore_errors=True)
+            removed.append(p)
+    return removed
+
+
+def _worker_tmp_root() -> Path:
+    """This run's fresh worker temp folder."""
+    root = Path(tempfile.gettempdir()) / f"{TMP_PREFIX}{os.getpid()}"
+    shutil.rmtree(root, ignore_errors=True)
+    root.mkdir(mode=0o700)
+    return root
+
+
+def _check_synth_dataset(out: Path) -> None:
+    """Refuse a dataset.json that is unreadable or was not written by `c2f synth`."""
+    try:
+        info = records.read_dataset_info(out)
+    except records.RecordError as exc:
+        raise ValueError(f"--out: {exc}") from None
+    name = info.generator.get("name") if isinstance(info.generator, dict) else None
+    if name != GENERATOR_NAME:
+        raise ValueError(
+            f"--out: {out} holds a dataset not made by {GENERATOR_NAME} (generator name "
+            f"{name!r} in dataset.json); use a new folder"
+        )
+
+
+def prepare_out(out: Path, cfg: SynthConfig, pool: ModelPool, base_seed: int, split: str) -> None:
+    """Check --out, then write (new dataset) or check and extend (resume, new split) its header.
+
+    Refused, with a ValueError naming --out and nothing written: a file; a dataset.json that is
+    unreadable or not made by `c2f synth`; one made with another config or seed
+    (write_header); a non-empty folder without dataset.json (the user's files, which models/
+    would overwrite), unless it is the header of a new dataset that a kill interrupted (it
+    holds HEADER_MARKER), which is then written again.
+    """
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out: {out} is a file, expected a dataset folder")
+    marker = out / HEADER_MARKER
+    if (out / "dataset.json").is_file():
+        _check_synth_dataset(out)
+        write_header(out, cfg, pool, base_seed, split)
+        marker.unlink(missing_ok=True)  # killed after dataset.json, which is written last
+        return
+    created = not out.exists()
+    resumed = not created and marker.is_file()
+    if not created and not resumed and any(out.iterdir()):
+        raise ValueError(
+            f"--out: {out} is not empty and holds no {GENERATOR_NAME} dataset (no dataset.json); "
+            "use a new or empty folder"
+        )
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"--out: cannot create {out} ({exc.strerror or exc})") from None
+    try:
+        if resumed:  # a header that a kill interrupted: all of it is ours, write it again
+            shutil.rmtree(out / "models", ignore_errors=True)
+            _remove_tmp_files(out, ".dataset.json.*.tmp")
+        marker.touch()
+        write_header(out, cfg, pool, base_seed, split)
+    except BaseException:
+        # a failed or interrupted header leaves nothing behind (a kill leaves the marker)
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        else:
+            shutil.rmtree(out / "models", ignore_errors=True)
+            marker.unlink(missing_ok=True)
+        raise
+    marker.unlink(missing_ok=True)
+
+
+def _stop_workers(executor: ProcessPoolExecutor | None) -> None:
+    """Kill an executor's worker processes now (not after their running scenes finish)."""
+    if executor is None:
+        return
+    try:
+        procs = list((getattr(executor, "_processes", None) or {}).values())
+    except RuntimeError:  # changed size while copied: try once more
+        procs = list((getattr(executor, "_processes", None) or {}).values())
+    for p in procs:
+        try:
+            p.kill()
+        except (OSError, ValueError, AttributeError):
+            pass
+    executor.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        try:
+            p.join(5)
+        except (OSError, ValueError, AssertionError):
+            pass
 
 
 def run(
@@ -179,17 +416,27 @@ def run(
     shard: tuple[int, int] = (0, 1),
     progress: bool = True,
 ) -> Summary:
-    """Render scenes [0, scenes) of this shard into `out`; returns the summary."""
+    """Render scenes [0, scenes) of this shard into `out`; returns the summary.
+
+    Bad input (see check_split, prepare_out) raises ValueError before anything is written.
+    Any exception while rendering, KeyboardInterrupt included, kills the workers at once and
+    removes their half-written scenes; finished scenes stay, so the same call resumes. Workers
+    also die with this process however it ends (die_with_parent).
+    """
     from tqdm import tqdm
 
     t_start = time.perf_counter()
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    check_split(split)
     pool = build_pool(cfg, base_seed)
-    write_header(out, cfg, pool, base_seed, split)
+    prepare_out(out, cfg, pool, base_seed, split)
     split_dir = out / split
-    _clean_stale(split_dir)
+    _clean_stale(split_dir, shard)
     index, count = shard
+    summary_name = f"synth_summary_{split}_shard{index}of{count}.json"
+    _remove_tmp_files(out, f".{summary_name}.*.tmp")
+    _remove_tmp_files(out, ".dataset.json.*.tmp", min_age_s=60.0)
+    clean_stale_tmp()  # worker temp folders of killed runs, this one's or others'
     mine = [s for s in range(scenes) if s % count == index]
     todo = [
         s for s in mine if not (records.scene_dir(out, split, s) / "scene_gt_c2f.json").is_file()
@@ -211,23 +458,29 @@ def run(
     # breaks its executor instead of hanging it; finished scenes are on disk, so re-running
     # the same command resumes.
     chunk = max(1, workers) * cfg.restart_every
+    tmp_root: Path | None = None
     try:
+        tmp_root = _worker_tmp_root() if todo else None
         for c0 in range(0, len(todo), chunk):
-            with ProcessPoolExecutor(
-                max_workers=max(1, workers),
-                mp_context=mp.get_context("spawn"),
-                initializer=_init_worker,
-                initargs=(cfg, base_seed, str(out), split, threads),
-            ) as executor:
+            executor = None
+            try:
+                executor = ProcessPoolExecutor(
+                    max_workers=max(1, workers),
+                    mp_context=mp.get_context("spawn"),
+                    initializer=_init_worker,
+                    initargs=(cfg, base_seed, str(out), split, threads, os.getpid(), str(tmp_root)),
+                )
                 futures = {executor.submit(_render_one, sid): sid for sid in todo[c0 : c0 + chunk]}
                 for fut in as_completed(futures):
                     try:
                         res = fut.result()
                     except BrokenProcessPool:
-                        raise RuntimeError(
+                        raise WorkerDied(
                             f"a Blender worker died while rendering scene {futures[fut]}; "
                             "finished scenes are kept: re-run the same command to resume"
                         ) from None
+                    except Exception as exc:  # a failed run (exit 1), never "bad input"
+                        raise RuntimeError(f"scene {futures[fut]} failed: {exc!r}") from exc
                     if res.ok:
                         summary.rendered += 1
                         levels.update(str(v) for v in res.levels.values())
@@ -240,8 +493,15 @@ def run(
                     elapsed = bar.format_dict["elapsed"] or 1e-9
                     bar.set_postfix(scenes_per_min=f"{60 * bar.n / elapsed:.1f}",
                                     dropped=summary.dropped)  # fmt: skip
+                executor.shutdown(wait=True)
+            except BaseException:
+                _stop_workers(executor)
+                _clean_stale(split_dir, shard)  # the killed workers' half-written scenes
+                raise
     finally:
         bar.close()
+        if tmp_root is not None:
+            shutil.rmtree(tmp_root, ignore_errors=True)
     summary.targets_per_level = dict(sorted(levels.items()))
     summary.targets_per_category = dict(sorted(cats.items()))
     n = max(1, summary.rendered)
@@ -249,9 +509,9 @@ def run(
     summary.seconds_per_scene = stage.get("total", 0.0) / n
     summary.label_passes_per_scene = passes_total / n
     summary.wall_seconds = time.perf_counter() - t_start
-    name = f"synth_summary_{split}_shard{index}of{count}.json"
-    records.atomic_write_json(out / name, asdict(summary))
+    records.atomic_write_json(out / summary_name, asdict(summary))
     return summary
 
 
-__all__ = ["Summary", "run", "write_header"]
+__all__ = ["Summary", "WorkerDied", "check_split", "clean_stale_tmp", "prepare_out", "run",
+           "write_header"]  # fmt: skip

@@ -250,6 +250,7 @@ def render_scene(
                 str(rgb_file), r.K, r.W, r.H, r.world_from_cam, spec.samples, spec.denoise,
                 spec.cycles_seed, image_format,
             )  # fmt: skip
+            strip_image_metadata(rgb_file)
             timer.add("rgb", t)
             t = time.perf_counter()
             _write_labels(tmp_scene, spec, r, lp, full, stats)
@@ -259,6 +260,48 @@ def render_scene(
         result.seconds = timer.t
         result.label_passes = r.n_passes
         return result
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: PNG chunks that hold Blender's render metadata (date, time, render times, file path)
+_PNG_TEXT_CHUNKS = {b"tEXt", b"zTXt", b"iTXt", b"tIME"}
+
+
+def strip_image_metadata(path: str | Path) -> None:
+    """Remove the metadata Blender writes into a PNG (text chunks) or JPEG (COM segments):
+    its date, render times and temporary file path differ from run to run, so without them
+    the same scene and seed give byte-identical files (the pixels are identical already).
+    The pixel data is kept as written; files of other formats are left alone."""
+    path = Path(path)
+    data = path.read_bytes()
+    if data.startswith(_PNG_SIGNATURE):
+        parts, i = [_PNG_SIGNATURE], len(_PNG_SIGNATURE)
+        while i + 8 <= len(data):
+            n = int.from_bytes(data[i : i + 4], "big")
+            kind = data[i + 4 : i + 8]
+            end = i + 12 + n  # length, type, data, CRC
+            if kind not in _PNG_TEXT_CHUNKS:
+                parts.append(data[i:end])
+            i = end
+            if kind == b"IEND":
+                break
+        clean = b"".join(parts)
+    elif data.startswith(b"\xff\xd8"):
+        parts, i = [data[:2]], 2
+        while i + 4 <= len(data) and data[i] == 0xFF:
+            marker = data[i + 1]
+            if marker == 0xDA:  # start of scan: entropy-coded data to the end, kept as is
+                break
+            end = i + 2 + int.from_bytes(data[i + 2 : i + 4], "big")
+            if marker != 0xFE:  # COM
+                parts.append(data[i:end])
+            i = end
+        parts.append(data[i:])
+        clean = b"".join(parts)
+    else:
+        return
+    if clean != data:
+        path.write_bytes(clean)
 
 
 def _write_labels(tmp_scene: Path, spec: SceneSpec, r: SceneRenderer, lp, full, stats) -> None:

@@ -4,8 +4,13 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import signal
+import subprocess
 import sys
+import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +58,8 @@ def test_every_scene_accounted_for(dataset):
     assert len(records.list_scenes(out, "train")) == summary.rendered
     info = records.read_dataset_info(out)
     assert "car" in info.categories and info.generator["base_seed"] == 3
+    # the workers' temporary folder (Blender's session folders inside) went with the run
+    assert not (Path(tempfile.gettempdir()) / f"c2f-synth-{os.getpid()}").exists()
 
 
 def test_labels_reproduce_masks_and_depth(dataset):
@@ -125,6 +132,11 @@ def test_same_seed_same_labels_and_resume(dataset, tmp_path):
             np.testing.assert_array_equal(
                 records.read_mask(m), records.read_mask(ref / "mask_visib" / m.name)
             )
+        # RGB files are byte-identical too (other workers and thread counts): Blender's
+        # metadata (date, render times, temp path) is stripped from them
+        rgb = (scene / "rgb" / "000000.png").read_bytes()
+        assert rgb == (ref / "rgb" / "000000.png").read_bytes()
+        assert b"tEXt" not in rgb and b"Blender" not in rgb
     # A killed run: one scene lost, a half-written temp folder left behind.
     first = records.list_scenes(copy, "train")[0]
     gt_before = (first / "scene_gt.json").read_text()
@@ -152,6 +164,92 @@ def test_c2f_check_accepts_the_rendered_dataset(dataset):
     out, _, _ = dataset
     defects = check_dataset(out)
     assert defects == [], defects[:5]
+
+
+def _our_processes(token: str) -> list[int]:
+    """Live (not zombie) processes whose cmdline or environment names `token`."""
+    pids = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit() or int(d.name) == os.getpid():
+            continue
+        try:
+            if (d / "stat").read_text().rsplit(")", 1)[-1].split()[0] == "Z":
+                continue
+            text = (d / "cmdline").read_bytes() + (d / "environ").read_bytes()
+        except OSError:
+            continue
+        if token.encode() in text:
+            pids.append(int(d.name))
+    return pids
+
+
+@pytest.mark.parametrize(
+    "sig, to_group", [(signal.SIGTERM, False), (signal.SIGINT, True)], ids=["term", "ctrl-c"]
+)
+def test_stop_signal_ends_the_run_cleanly(tmp_path, sig, to_group):
+    """SIGTERM to the parent, or Ctrl-C (SIGINT to the whole process group) while a worker
+    renders: exit 128 + signal with one line and no traceback, no process left, finished
+    scenes whole, no half-written scene, no temp folder."""
+    out, tmp = tmp_path / "ds", tmp_path / "tmp"
+    tmp.mkdir()
+    cmd = [sys.executable, "-m", "c2f", "synth", "--config", str(TINY), "--out", str(out),
+           "--scenes", "8", "--workers", "1", "--resolution", "96x72", "--samples", "2",
+           "--quiet"]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, env={**os.environ, "TMPDIR": str(tmp)},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # fmt: skip
+    deadline = time.monotonic() + 120
+    while not (out / "train" / "000000").is_dir() and time.monotonic() < deadline:
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.02)
+    if to_group:
+        os.killpg(proc.pid, sig)
+    else:
+        os.kill(proc.pid, sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + sig, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"c2f synth: stopped by {sig.name}"), err
+    deadline = time.monotonic() + 10
+    while _our_processes(str(tmp_path)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _our_processes(str(tmp_path))
+    assert list(tmp.iterdir()) == []
+    names = sorted(p.name for p in (out / "train").iterdir())
+    assert names and all(n.isdigit() for n in names), names
+    assert all((out / "train" / n / "scene_gt_c2f.json").is_file() for n in names)
+    assert len(names) < 8
+
+
+def test_dead_worker_fails_the_run_with_exit_1(tmp_path):
+    """A worker killed from outside (or crashed) ends the run: exit 1, one line naming the
+    scene, the other processes gone, finished scenes kept, no temp folder."""
+    out, tmp = tmp_path / "ds", tmp_path / "tmp"
+    tmp.mkdir()
+    cmd = [sys.executable, "-m", "c2f", "synth", "--config", str(TINY), "--out", str(out),
+           "--scenes", "8", "--workers", "1", "--resolution", "96x72", "--samples", "2",
+           "--quiet"]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, env={**os.environ, "TMPDIR": str(tmp)},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # fmt: skip
+    deadline = time.monotonic() + 120
+    while not (out / "train" / "000000").is_dir() and time.monotonic() < deadline:
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.02)
+    workers = [int(p.parent.name) for p in tmp.glob(f"c2f-synth-{proc.pid}/*/blender_*")]
+    assert len(workers) == 1, workers
+    os.kill(workers[0], signal.SIGKILL)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 1, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "a Blender worker died while rendering scene" in lines[0], err
+    deadline = time.monotonic() + 10
+    while _our_processes(str(tmp_path)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _our_processes(str(tmp_path))
+    assert list(tmp.iterdir()) == []
+    names = sorted(p.name for p in (out / "train").iterdir())
+    assert names and all((out / "train" / n / "scene_gt_c2f.json").is_file() for n in names)
 
 
 _SILHOUETTE_SCRIPT = """
