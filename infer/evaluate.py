@@ -18,9 +18,18 @@ by a prediction 6-8 m (over a car's length) away while a 14-19 degree one sat on
 ADD over the 26 cuboid points of the category cuboid in dataset.json, in the dataset's length
 unit.
 
+Predicted poses must be poses: a predictions file with a non-finite rotation or translation
+entry, or a rotation that is not one (largest entry of |R^T R - I| above 1e-3, or |det R - 1|
+above 1e-3, posecore.metrics.ROTATION_TOLERANCE: room for rounded or float32 values, none for a
+scaled or reflected matrix) is rejected as bad input, naming the file, the image (its index,
+path, split, scene_id and im_id), the object index and what is wrong. It is not scored as a
+failure: such a pose is a bug of whatever wrote the file, and scoring it would hide that behind
+a lower accuracy.
+
 Exit codes: 0 done; 2 bad input (an unreadable or malformed predictions, dataset or trace file,
-a bad threshold or --out, named in one line; nothing written); 1 a failed run (no labelled
-target among the predicted images: nothing to score, or an output could not be written).
+a predicted pose that is not one, a bad threshold or --out, named in one line; nothing
+written); 1 a failed run (no labelled target among the predicted images: nothing to score, or
+an output could not be written).
 """
 
 from __future__ import annotations
@@ -59,6 +68,7 @@ def evaluate(
     """The metrics dict of docs/design.md ("Predictions and metrics"): overall,
     per_category, per_level."""
     images, checkpoint, model_categories = preds.read(pred_path)
+    check_poses(images, pred_path)
     info = records.read_dataset_info(gt_root)
     # Score the model's categories (all the dataset's when the predictions do not say).
     wanted = set(info.categories) if model_categories is None else set(model_categories)
@@ -106,6 +116,28 @@ def evaluate(
         )
         result["per_level"][str(lvl)] = s
     return records.finite_or_none(result)
+
+
+def check_poses(images: list[preds.ImagePrediction], pred_path: str | Path) -> None:
+    """Every predicted pose is finite and its rotation one (posecore.metrics.pose_defect).
+
+    Raises:
+        records.RecordError: naming the file, the first bad object (image index, path, split,
+            scene_id, im_id, object index, category) and its defect, and how many others are bad.
+    """
+    bad = []
+    for i, im in enumerate(images):
+        for j, o in enumerate(im.objects):
+            why = metrics.pose_defect(o.cam_from_obj[:3, :3], o.cam_from_obj[:3, 3])
+            if why is not None:
+                bad.append((i, im, j, o, why))
+    if bad:
+        i, im, j, o, why = bad[0]
+        more = f" (and {len(bad) - 1} more bad objects)" if len(bad) > 1 else ""
+        raise records.RecordError(
+            f"{pred_path}.images[{i}].objects[{j}] (image {im.path or '-'}, split {im.split}, "
+            f"scene_id {im.scene_id}, im_id {im.im_id}, category {o.category}): {why}{more}"
+        )
 
 
 def _evaluate_frame(key, frame, im, info, kps, dets, gts) -> list[MatchedObject]:
@@ -197,7 +229,13 @@ def plot_accuracy_by_level(result: dict, path: str | Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="c2f eval", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="c2f eval",
+        description=__doc__.splitlines()[0],
+        epilog="A predicted pose with a non-finite entry, or a rotation off orthonormal by more "
+        "than 1e-3 (max |R^T R - I|, |det R - 1|), is bad input: named, exit 2, nothing scored. "
+        "Exit codes: 0 done, 2 bad input, 1 nothing to score or an output not written.",
+    )
     ap.add_argument("--pred", required=True, help="predictions JSON from c2f infer")
     ap.add_argument("--gt", required=True, help="dataset folder")
     ap.add_argument("--out", help="metrics JSON (a .md table and a .png plot are written beside)")

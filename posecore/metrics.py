@@ -3,7 +3,9 @@
 Rotation error: geodesic angle ||logm(R1^T R2)||_F / sqrt(2) in radians, computed through the
 rotation vector of R1^T R2 (identical value, and robust near pi where logm is ill-conditioned).
 A prediction with non-finite entries is a failure: its error is NaN, accuracies count it as
-wrong and medians count it as the worst error (pi for rotation, +inf for ADD).
+wrong and medians count it as the worst error (pi for rotation, +inf for ADD). `c2f eval`
+(infer.evaluate) never gets that far: it rejects a predictions file holding such a pose, or a
+matrix that is not a rotation, as bad input (`pose_defect`, tolerance ROTATION_TOLERANCE).
 
 ADD: mean distance between the 26 cuboid keypoints moved by the two poses, in the dataset's
 length unit (not divided by object size). ADD-0.1d: ADD below 10% of the cuboid diameter.
@@ -22,6 +24,42 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from posecore.checks import as_array
+
+#: How far a predicted rotation may be from one (predictions are written as floats, possibly
+#: rounded or in float32): the largest entry of |R^T R - I| and |det R - 1| must not exceed it.
+ROTATION_TOLERANCE = 1e-3
+
+
+def pose_defect(R, t=None, tol: float = ROTATION_TOLERANCE) -> str | None:
+    """Why (R (3, 3), t (3,) or None) is not a rigid pose, in words; None when it is one.
+
+    Checked in this order: non-finite entries of R, non-finite entries of t, orthonormality
+    (max |R^T R - I| <= tol), orientation (|det R - 1| <= tol: a reflection is not a
+    rotation). Meant for inputs read from files (`c2f eval`), where a bad pose must be named
+    rather than scored.
+    """
+    R = np.asarray(R, dtype=np.float64)
+    if R.shape != (3, 3):
+        return f"rotation of shape {R.shape}, expected (3, 3)"
+    if not np.all(np.isfinite(R)):
+        return f"non-finite rotation entries ({_count_bad(R)} of 9)"
+    if t is not None:
+        t = np.asarray(t, dtype=np.float64)
+        if t.shape != (3,):
+            return f"translation of shape {t.shape}, expected (3,)"
+        if not np.all(np.isfinite(t)):
+            return f"non-finite translation entries ({_count_bad(t)} of 3)"
+    ortho = float(np.max(np.abs(R.T @ R - np.eye(3))))
+    if ortho > tol:
+        return f"not a rotation: max |R^T R - I| = {ortho:.3g} > {tol:g}"
+    det = float(np.linalg.det(R))
+    if abs(det - 1.0) > tol:
+        return f"not a rotation: det R = {det:.6g}, expected 1 (tolerance {tol:g})"
+    return None
+
+
+def _count_bad(a: np.ndarray) -> int:
+    return int(np.count_nonzero(~np.isfinite(a)))
 
 
 def rotation_error(R_pred, R_gt) -> np.ndarray:

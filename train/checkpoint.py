@@ -15,6 +15,10 @@ A checkpoint (RUN/checkpoints/last.pt) is a dict of tensors and plain data:
     val             the last validation metrics {name: float}
     torch_version   str
 
+It is written to a temporary file beside it (`.last.pt.XXXXXXXX.tmp`, TEMP_PATTERN) and
+renamed over it, so a kill leaves the previous checkpoint whole; a kill during the write leaves
+the temporary, which `remove_stale_temporaries` deletes when the next run starts in the folder.
+
 The inference side needs only `load_model(path, device)`.
 """
 
@@ -22,7 +26,10 @@ from __future__ import annotations
 
 import contextlib
 import os
+import pickle
+import re
 import tempfile
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,9 +46,12 @@ __all__ = [
     "CheckpointError",
     "LoadedModel",
     "checkpoint_path",
+    "describe_load_error",
     "load_model",
     "read_checkpoint",
+    "remove_stale_temporaries",
     "save_checkpoint",
+    "temp_pattern",
 ]
 
 CHECKPOINT_SCHEMA_VERSION = 1
@@ -61,8 +71,37 @@ def checkpoint_path(path: str | os.PathLike) -> Path:
     return p
 
 
+def temp_pattern(path: str | os.PathLike) -> re.Pattern[str]:
+    """The names of save_checkpoint's temporaries for `path` (tempfile.mkstemp with prefix
+    ".NAME." and suffix ".tmp": ".last.pt.k2j_9xq1.tmp"), matched against a file name."""
+    return re.compile(rf"\.{re.escape(Path(path).name)}\.[A-Za-z0-9_]+\.tmp")
+
+
+def remove_stale_temporaries(path: str | os.PathLike) -> list[Path]:
+    """Delete the temporaries save_checkpoint left beside `path` (a kill during a write): only
+    regular files whose whole name matches temp_pattern(path). Returns those deleted.
+
+    Call it when a run starts, before it writes a checkpoint: it assumes that no other process
+    is writing a checkpoint of the same name in the same folder.
+    """
+    path = Path(path)
+    pattern = temp_pattern(path)
+    removed = []
+    try:
+        entries = list(path.parent.iterdir())
+    except (FileNotFoundError, NotADirectoryError):
+        return removed
+    for entry in entries:
+        if pattern.fullmatch(entry.name) and entry.is_file() and not entry.is_symlink():
+            with contextlib.suppress(FileNotFoundError):
+                entry.unlink()
+                removed.append(entry)
+    return sorted(removed)
+
+
 def save_checkpoint(path: str | os.PathLike, content: dict[str, Any]) -> Path:
-    """Write `content` (+ schema_version, kind, torch_version) atomically to `path`."""
+    """Write `content` (+ schema_version, kind, torch_version) atomically to `path`: to a
+    temporary file in its folder (temp_pattern), then renamed over `path`."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     data = {
@@ -83,6 +122,46 @@ def save_checkpoint(path: str | os.PathLike, content: dict[str, Any]) -> Path:
     return path
 
 
+def describe_load_error(exc: BaseException, limit: int = 200) -> str:
+    """torch.load's error in one short line (its messages run to several lines of advice).
+
+    A weights_only refusal (a pickle that would import or call something: a foreign or
+    malicious file) says so and keeps torch's reason ("unsupported GLOBAL posix.mkdir");
+    other errors keep their first sentence ("PytorchStreamReader failed reading zip archive:
+    failed finding central directory" for a truncated file).
+    """
+    text = str(exc)
+    if isinstance(exc, pickle.UnpicklingError) and "weights_only" in text.replace("`", ""):
+        lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+        reason = next((ln for ln in lines if "nsupported" in ln and "error:" not in ln), "")
+        reason = reason.rstrip(".") or "not tensors and plain data"
+        brief = (
+            "refused to unpickle: it holds Python objects beyond tensors and plain data "
+            f"(weights_only=True): {reason}"
+        )
+    else:
+        first = " ".join(text.split()).split(". ")[0].rstrip(".")
+        if isinstance(exc, EOFError) and not first:
+            first = "the file ends early (empty or truncated)"
+        brief = f"{type(exc).__name__}: {first}" if first else type(exc).__name__
+    return brief if len(brief) <= limit else brief[: limit - 3] + "..."
+
+
+def _truncation_hint(path: Path) -> str:
+    """'; ... truncated' when `path` starts like a zip archive (torch.save's format) but lacks
+    the archive's end record: a copy or a write cut short."""
+    import zipfile
+
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4)
+        if head == b"PK\x03\x04" and not zipfile.is_zipfile(path):
+            return "; a zip archive without its end record: the file is truncated"
+    except OSError:
+        pass
+    return ""
+
+
 def read_checkpoint(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> dict:
     """Load and validate a checkpoint dict (weights_only=True: no code is unpickled).
 
@@ -93,10 +172,12 @@ def read_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
     if not p.is_file():
         raise CheckpointError(f"{p}: checkpoint not found")
     try:
-        data = torch.load(p, map_location=map_location, weights_only=True)
+        with warnings.catch_warnings():  # e.g. "Detected pickle protocol 4" of a foreign file
+            warnings.simplefilter("ignore", UserWarning)
+            data = torch.load(p, map_location=map_location, weights_only=True)
     except Exception as exc:  # torch raises several types for corrupt or foreign files
         raise CheckpointError(
-            f"{p}: not a readable checkpoint ({type(exc).__name__}: {exc})"
+            f"{p}: not a readable checkpoint ({describe_load_error(exc)}){_truncation_hint(p)}"
         ) from None
     if not isinstance(data, dict) or data.get("kind") != CHECKPOINT_KIND:
         raise CheckpointError(f"{p}: not a c2f-pose training checkpoint")

@@ -171,11 +171,15 @@ def check_pretrained(cfg: TrainConfig, resume: bool = False) -> None:
         )
     import torch
 
+    from train.checkpoint import describe_load_error
+
     try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():  # e.g. "Detected pickle protocol 4" of a foreign file
+            warnings.simplefilter("ignore", UserWarning)
+            state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many types on foreign or corrupt files
         raise ConfigError(
-            f"{where}: {path} is not a PyTorch state-dict file ({type(exc).__name__})"
+            f"{where}: {path} is not a PyTorch state-dict file ({describe_load_error(exc)})"
         ) from None
     inner = state.get("state_dict", state) if isinstance(state, dict) else state
     if not isinstance(inner, dict) or not all(isinstance(v, torch.Tensor) for v in inner.values()):

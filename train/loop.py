@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import math
+import sys
 import time
 import warnings
 from contextlib import nullcontext
@@ -30,7 +31,7 @@ import yaml
 
 from train import distributed
 from train.backbones import FEATURE_STRIDE, build_feature_net, sample_at_pixels
-from train.checkpoint import read_checkpoint, save_checkpoint
+from train.checkpoint import read_checkpoint, remove_stale_temporaries, save_checkpoint
 from train.config import ConfigError, TrainConfig, to_dict
 from train.data import (
     ObjectSampleDataset,
@@ -157,7 +158,9 @@ def train(
     progress: bool = True,
 ) -> TrainResult:
     """Train features and neural meshes; write RUN = `out`: config.yaml, metrics.csv,
-    tensorboard/, checkpoints/last.pt. Works alone or under torchrun (DDP).
+    tensorboard/, checkpoints/last.pt. Works alone or under torchrun (DDP). Stale temporaries
+    of an interrupted checkpoint write (train.checkpoint.remove_stale_temporaries) are deleted
+    when the run starts writing, fresh or resumed.
 
     Args:
         cfg: the resolved configuration (validated here).
@@ -272,6 +275,16 @@ def train(
     writer = csv_file = csv_writer = pbar = None
     if dist.is_main:
         out.mkdir(parents=True, exist_ok=True)
+        # A kill during an earlier run's checkpoint write left its temporary (as big as a
+        # checkpoint); only rank 0 writes checkpoints, and it has not written one yet.
+        stale = remove_stale_temporaries(ckpt_path)
+        if stale:
+            names = ", ".join(p.name for p in stale)
+            print(
+                f"c2f train: removed {len(stale)} stale checkpoint temporary file(s) of an "
+                f"interrupted write in {ckpt_path.parent}: {names}",
+                file=sys.stderr,
+            )
         (out / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
         rows = []
         if resume and (out / "metrics.csv").exists():

@@ -177,3 +177,55 @@ def test_trace_stages_of_a_target_lost_to_a_wrong_duplicate():
                            ev("final", 0, near, confidence=3.0)]  # fmt: skip
     assert target_stages(events, gt, "car", kp)["lost"] == "ok"
     assert target_stages(events, gt, "bicycle", kp)["lost"] == "coarse"  # other category
+
+
+def _write_raw_predictions(path, R, t=(0.0, 0.0, 10000.0), n_images=2):
+    """A predictions file written as JSON text (NaN allowed): image 1 holds R, t."""
+    images = []
+    for sid in range(n_images):
+        rot = list(np.eye(3).ravel()) if sid != 1 else list(np.asarray(R, float).ravel())
+        tt = [0.0, 0.0, 10000.0] if sid != 1 else list(t)
+        obj = {"category": "car", "score": 1.0, "cam_R_m2c": rot, "cam_t_m2c": tt,
+               "viewpoint": None}  # fmt: skip
+        images.append({"split": "test", "scene_id": sid, "im_id": 0,
+                       "path": f"test/{sid:06d}/rgb/000000.png", "time_s": 0.1,
+                       "objects": [obj]})  # fmt: skip
+    data = {"schema_version": 1, "checkpoint": "ckpt", "categories": ["car"], "images": images}
+    path.write_text(json.dumps(data))  # json writes NaN / Infinity literals, as Python reads
+    return path
+
+
+@pytest.mark.parametrize(
+    ("R", "t", "words"),
+    [
+        (np.full((3, 3), np.nan), (0.0, 0.0, 1e4), r"non-finite rotation entries \(9 of 9\)"),
+        (2 * np.eye(3), (0.0, 0.0, 1e4), r"max \|R\^T R - I\| = 3 > 0\.001"),
+        (np.diag([1.0, -1.0, 1.0]), (0.0, 0.0, 1e4), r"det R = -1"),
+        (np.eye(3), (0.0, float("nan"), 1e4), r"non-finite translation entries \(1 of 3\)"),
+    ],
+    ids=["nan-rotation", "scaled-rotation", "reflection", "nan-translation"],
+)
+def test_eval_rejects_a_pose_that_is_not_one(tmp_path, capsys, R, t, words):
+    """Exit 2, one line naming the file, the image (index, path, scene, im_id), the object and
+    the defect; no traceback and no output written."""
+    import re
+
+    _dataset(tmp_path / "ds")
+    pred = _write_raw_predictions(tmp_path / "pred.json", R, t)
+    out = tmp_path / "m.json"
+    assert eval_main(["--pred", str(pred), "--gt", str(tmp_path / "ds"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    assert f"{pred}.images[1].objects[0]" in err and "test/000001/rgb/000000.png" in err
+    assert "scene_id 1, im_id 0" in err and re.search(words, err), err
+    assert not out.exists() and not out.with_suffix(".md").exists()
+    with pytest.raises(records.RecordError, match=words):
+        evaluate(pred, tmp_path / "ds")
+
+
+def test_eval_accepts_rotations_rounded_within_the_tolerance(tmp_path):
+    poses = _dataset(tmp_path / "ds")
+    R = np.round(poses[1][:3, :3], 5)  # |R^T R - I| ~1e-5
+    pred = _write_raw_predictions(tmp_path / "pred.json", R, poses[1][:3, 3] * 1000.0)
+    res = evaluate(pred, tmp_path / "ds")
+    assert res["overall"]["n"] == 2 and res["overall"]["acc_pi18"] == 1.0  # scenes 0 and 1

@@ -88,3 +88,20 @@ def test_summarize():
     assert s["acc_pi6"] == 0.5 and s["acc_pi18"] == 0.25 and s["n"] == 4
     assert s["add_01d"] == 0.25
     assert s["median_rot_err_deg"] == pytest.approx(math.degrees(0.7))
+
+
+def test_pose_defect_names_what_is_wrong():
+    R = se3.rotation_about("z", 0.7)
+    assert metrics.pose_defect(R, [0.0, 0.0, 5.0]) is None
+    # Rounded to 4 decimals (within the 1e-3 tolerance) is still a rotation.
+    assert metrics.pose_defect(np.round(R, 4)) is None
+    nan = R.copy()
+    nan[1, 2] = np.nan
+    assert "non-finite rotation entries (1 of 9)" in metrics.pose_defect(nan)
+    assert "non-finite translation" in metrics.pose_defect(R, [0.0, np.inf, 1.0])
+    assert "|R^T R - I| = 3 > 0.001" in metrics.pose_defect(2 * np.eye(3))
+    assert "|R^T R - I|" in metrics.pose_defect(R + 2e-3)
+    reflection = np.diag([1.0, 1.0, -1.0])  # orthonormal, det -1
+    assert "det R = -1" in metrics.pose_defect(reflection)
+    assert "shape" in metrics.pose_defect(np.eye(2))
+    assert metrics.ROTATION_TOLERANCE == 1e-3

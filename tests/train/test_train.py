@@ -16,7 +16,13 @@ import torch
 from testing.presets import REPO_ROOT as ROOT
 from testing.presets import TINY_TRAIN as TINY
 from testing.presets import tiny_train_config as make_tiny_config
-from train.checkpoint import CheckpointError, load_model, read_checkpoint, save_checkpoint
+from train.checkpoint import (
+    CheckpointError,
+    load_model,
+    read_checkpoint,
+    remove_stale_temporaries,
+    save_checkpoint,
+)
 from train.cli import main
 from train.config import ConfigError
 from train.loop import lr_at, train
@@ -184,6 +190,51 @@ def test_resume_refuses_another_config_and_fresh_run_refuses_overwrite(
         train(tiny_config(), run, progress=False)
     with pytest.raises(CheckpointError, match="not found"):
         train(tiny_config(), tmp_path / "other", resume=True, progress=False)
+
+
+#: save_checkpoint's temporaries of last.pt (tempfile.mkstemp names), and names that are not
+STALE = [".last.pt.k2j_9xq1.tmp", ".last.pt.a1b2c3d4.tmp"]
+NOT_OURS = [".last.pt.tmp", "last.pt.k2j_9xq1.tmp", ".best.pt.k2j_9xq1.tmp", "notes.tmp",
+            ".last.pt.k2j_9xq1.tmp.keep", ".last.pt.k2j 9xq1.tmp"]  # fmt: skip
+
+
+def _litter(folder):
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in STALE + NOT_OURS:
+        (folder / name).write_bytes(b"half a checkpoint")
+    (folder / ".last.pt.dir12345.tmp").mkdir(exist_ok=True)  # a folder: not ours either
+
+
+def test_remove_stale_temporaries_only_ours(tmp_path):
+    ck = tmp_path / "checkpoints"
+    _litter(ck)
+    removed = remove_stale_temporaries(ck / "last.pt")
+    assert sorted(p.name for p in removed) == sorted(STALE)
+    assert sorted(p.name for p in ck.iterdir()) == sorted(NOT_OURS + [".last.pt.dir12345.tmp"])
+    assert remove_stale_temporaries(tmp_path / "missing" / "last.pt") == []
+    # save_checkpoint's own temporary matches the pattern (and is gone after the write).
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(prefix=".last.pt.", suffix=".tmp", dir=ck)
+    os.close(fd)
+    assert [p.name for p in remove_stale_temporaries(ck / "last.pt")] == [os.path.basename(tmp)]
+
+
+@pytest.mark.slow  # 5 s: two 1-2 step runs
+def test_a_run_removes_stale_checkpoint_temporaries_at_start(tiny_config, tmp_path, capsys):
+    """A kill during a checkpoint write leaves `.last.pt.*.tmp` (up to a checkpoint's size);
+    the next start, fresh or --resume, deletes those and nothing else."""
+    run = tmp_path / "run"
+    ck = run / "checkpoints"
+    _litter(ck)
+    train(tiny_config(), run, stop_at_step=1, progress=False)
+    assert "removed 2 stale checkpoint temporary file(s)" in capsys.readouterr().err
+    left = sorted(p.name for p in ck.iterdir())
+    assert left == sorted(NOT_OURS + [".last.pt.dir12345.tmp", "last.pt"])
+    (ck / STALE[0]).write_bytes(b"half a checkpoint")
+    assert train(tiny_config(), run, resume=True, progress=False).step == 2
+    assert not (ck / STALE[0]).exists() and read_checkpoint(run)["step"] == 2
+    assert all((ck / n).is_file() for n in NOT_OURS)
 
 
 def test_cli_reports_bad_input(tmp_path, capsys):
