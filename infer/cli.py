@@ -3,12 +3,13 @@
     c2f infer --checkpoint RUN/checkpoints/last.pt --input DIR|IMAGE --out PRED.json
               [--config configs/infer/X.yaml] [--viz DIR] [--device cpu|cuda]
               [--init generative|boxes] [--boxes FILE] [--no-multi-object]
-              [--split S] [--K fx,fy,cx,cy] [--bop-csv PATH] [--max-images N]
-              [--trace TRACE.json]
+              [--split S] [--K fx,fy,cx,cy | --fov DEG] [--bop-csv PATH]
+              [--max-images N] [--trace TRACE.json]
 
 --input is a dataset folder (dataset.json: every image of the split(s), with its K and, for
 --viz and --init boxes, its ground truth), a folder of images, or one image (then the camera
-is --K, default the PASCAL3D+ convention f = 3000 px at the image centre).
+is --K, else --fov, else the EXIF focal length, else a 55-degree horizontal field of view, with
+a one-line notice per image: infer.intrinsics).
 --init boxes starts from 2D boxes instead of generative proposals (the paper's detector
 ablation): the ground truth's visible boxes of the dataset (an oracle detector), or --boxes, a
 JSON {"image key": {"category": [[x, y, w, h], ...]}} with keys "split/scene_id/im_id" or
@@ -30,36 +31,15 @@ import warnings
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 from infer import predictions as preds
 from infer.config import InferConfig, load_infer_config
 from infer.estimate import NULL_TRACE, Trace
+from infer.intrinsics import DEFAULT_FOV_DEG, check_fov, parse_K, photo_intrinsics
 from infer.paths import check_output_dir, check_output_file
 from posecore import pascal3d, records
 from posecore.records import RecordError
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
-
-
-def _parse_K(text: str | None, width: int, height: int) -> np.ndarray:
-    """The camera of a plain image: --K fx,fy,cx,cy, or PASCAL3D+'s focal at the centre."""
-    if text is None:
-        f = pascal3d.PASCAL3D_VIEWPORT
-        return np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1]])
-    fx, fy, cx, cy = _K_numbers(text)
-    return np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1]])
-
-
-def _K_numbers(text: str) -> tuple[float, float, float, float]:
-    """fx, fy, cx, cy of --K; ValueError naming --K when malformed."""
-    try:
-        fx, fy, cx, cy = (float(x) for x in text.split(","))
-    except ValueError:
-        raise ValueError(f"--K: expected fx,fy,cx,cy (four numbers), got {text!r}") from None
-    if not all(math.isfinite(x) for x in (fx, fy, cx, cy)) or fx <= 0 or fy <= 0:
-        raise ValueError(f"--K: expected finite numbers with fx, fy > 0, got {text!r}")
-    return fx, fy, cx, cy
 
 
 def _check_device(text: str) -> None:
@@ -160,9 +140,15 @@ def _prepare(args) -> tuple[InferConfig, list, records.DatasetInfo | None, dict 
     inp = Path(args.input)
     is_dataset = (inp / "dataset.json").is_file()
     if args.K is not None:
-        _K_numbers(args.K)
+        parse_K(args.K)
         if is_dataset:
             raise ValueError(f"--K: {inp} is a dataset, whose images have their own camera")
+    if args.fov is not None:
+        check_fov(args.fov)
+        if is_dataset:
+            raise ValueError(f"--fov: {inp} is a dataset, whose images have their own camera")
+        if args.K is not None:
+            raise ValueError("--fov: give --K or --fov, not both")
     if args.split is not None and not is_dataset:
         raise ValueError(f"--split: {inp} is not a dataset folder (no dataset.json)")
     if args.boxes is not None and args.init != "boxes":
@@ -195,7 +181,13 @@ def main(argv: list[str] | None = None) -> int:
         help="ablate pixel competition (as estimate.multi_object: false)",
     )
     ap.add_argument("--split", help="dataset split (default: all)")
-    ap.add_argument("--K", help="fx,fy,cx,cy for plain images")
+    ap.add_argument("--K", help="fx,fy,cx,cy (pixels) for plain images")
+    ap.add_argument(
+        "--fov",
+        type=float,
+        help="horizontal field of view (degrees) of plain images; default: the EXIF focal "
+        f"length, else {DEFAULT_FOV_DEG:g} (infer.intrinsics)",
+    )
     ap.add_argument("--bop-csv", help="also write the BOP results CSV here")
     ap.add_argument("--max-images", type=int, help="stop after N images")
     ap.add_argument("--trace", help="also write every hypothesis' path (c2f eval --trace)")
@@ -224,7 +216,9 @@ def main(argv: list[str] | None = None) -> int:
         try:
             rgb = records.read_rgb(path)
             if K is None:
-                K = _parse_K(args.K, rgb.shape[1], rgb.shape[0])
+                K, note = photo_intrinsics(path, rgb.shape[1], rgb.shape[0], args.K, args.fov)
+                if not args.quiet:
+                    tqdm.write(f"c2f infer: camera of {note}", file=sys.stderr)
             boxes = None
             if args.init == "boxes":
                 boxes = (

@@ -202,6 +202,10 @@ CASES = [
     case("synth-bad-shard", "synth --out {C}/s --shard 3/2", 2,
          r"argument --shard: expected 0 <= I < N, got '3/2'"),
     case("synth-no-workers", "synth --out {C}/s --workers 0", 2, r"--workers: expected >= 1"),
+    case("synth-split-escape", "synth --out {C}/s --scenes 0 --split ../x", 2, r"--split"),
+    case("synth-split-models", "synth --out {C}/s --scenes 0 --split models", 2, r"--split"),
+    case("synth-out-is-a-file", "synth --out {C}/out --scenes 0", 2, r"--out", pre=A_FILE),
+    case("synth-out-not-a-dataset", "synth --out {C}/out --scenes 0", 2, r"--out", pre=FULL),
     # ---- c2f check
     case("check-missing", "check {W}/nope", 2, r"nope: dataset folder not found"),
     case("check-a-file", "check {W}/afile", 2, r"afile: expected a dataset folder, got a file"),
@@ -310,6 +314,12 @@ CASES = [
          "train --config {TINY} --data {W}/dt_trunc --out {C}/run --device cpu --no-progress", 1,
          r"failed \(run \S*run\): DataError: no usable sample .* from \S*dt_trunc"),
     # ---- c2f infer (every argument is checked before the model loads)
+    case("infer-fov-zero", INFER + " --input {W}/img.png --fov 0", 2,
+         r"--fov: expected degrees in \(1, 170\)", pre=P_JSON),
+    case("infer-fov-and-K", INFER + " --input {W}/img.png --fov 50 --K 100,100,1,1", 2,
+         r"--fov: give --K or --fov, not both", pre=P_JSON),
+    case("infer-fov-on-a-dataset", INFER + " --input {DS} --fov 50", 2,
+         r"--fov: \S+ is a dataset", pre=P_JSON),
     case("infer-K-garbage", INFER + " --input {W}/img.png --K abc", 2,
          r"--K: expected fx,fy,cx,cy \(four numbers\), got 'abc'", P_JSON),
     case("infer-K-negative", INFER + " --input {W}/img.png --K=-5,5,1,1", 2,
