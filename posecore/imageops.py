@@ -16,8 +16,15 @@ Two kinds of transform:
   viewing ray: through the PASCAL3D+ viewpoint under the real K (posecore.pascal3d, docs/method.md
   sections 3 and 7) the origin pixel (px, py) moves with the content, the distance becomes
   d' = d * s exactly and the angles (azimuth, elevation, theta) are kept. The labels then
-  project onto the transformed object up to perspective effects (the object's depth extent
-  relative to d, times |1 - 1/s|).
+  project onto the transformed object only approximately: up to perspective effects (the
+  object's depth extent relative to d, times |1 - 1/s|) and the change of its viewing ray.
+  Both grow with the object's distance from the scaling centre, since its pixel offset is
+  multiplied by 1/s: good for the object the op is about, not for objects far from it (an
+  enlarged copy can throw a neighbour's label far outside the image while its pixels leave).
+* `zoom` (and `scale_augment(..., exact=True)`): the same pixels as `scale_translate`, read as
+  a change of camera instead: K' = A K for the pixel map A, every pose kept. Every label of
+  every object stays exact; the copy's K differs from the source's (focal divided by s, so an
+  object looks about as large as it would at distance d * s under the original K).
 
 Pixels follow posecore.conventions: integer (u, v) is a pixel centre. Masks move with the same
 exact geometry: `crop`, `pad` and `hflip` copy mask pixels; `resize` and the scene-changing
@@ -25,7 +32,9 @@ transforms resample by coverage (the share of an output pixel's footprint that t
 covers, with the filter used for RGB, over one half), which follows the true silhouette
 more closely than nearest-neighbour sampling (about half the boundary error when shrinking).
 Visible masks stay disjoint (a pixel goes to the visible mask covering most of it) and inside
-their object's full mask.
+their object's full mask. A resampled mask knows its silhouette only to half a source pixel
+(1 / (2 s) output pixels); `mask_fidelity` estimates what that leaves of its agreement with
+the true silhouette.
 """
 
 from __future__ import annotations
@@ -45,16 +54,22 @@ from posecore.checks import as_array, check_positive
 __all__ = [
     "LabelledImage",
     "crop",
+    "erase_boxes",
     "hflip",
     "hflip_vertex_labels",
+    "labelled_foreground",
+    "mask_fidelity",
     "origin_pixel",
     "pad",
+    "random_boxes",
     "random_translate",
+    "replace_background",
     "resize",
     "scale_about",
     "scale_augment",
     "scale_translate",
     "stratified_uniform",
+    "zoom",
 ]
 
 MaskList = list[np.ndarray | None]
@@ -347,28 +362,11 @@ def hflip_vertex_labels(uv, visible, width: int, vertex_map) -> tuple[np.ndarray
 # --------------------------------------------------------------------------- scene-changing
 
 
-def scale_translate(img: LabelledImage, s: float, src_uv, dst_uv, texture) -> LabelledImage:
-    """Scale the image content by 1/s and move source pixel `src_uv` to `dst_uv`.
-
-    A pixel u maps to u' = dst + (u - src) / s (s > 1 shrinks the content: the scene seen from
-    s times farther away; s < 1 enlarges it). The canvas size and K are kept; pixels whose
-    pre-image lies outside the image are taken from `texture` (H, W, 3) uint8, masks are False
-    there. Each labelled object is moved through its viewpoint under the real K:
-    (px, py) -> dst + ((px, py) - src) / s, distance -> distance * s, angles kept, so
-    ||t'|| = s ||t|| exactly. Unlabelled objects keep None (their masks move with the image).
-
-    RGB and mask coverage are resampled bilinearly after a Gaussian anti-alias blur of sigma
-    (s - 1) / 2 when shrinking (scikit-image's rescale convention); see the module docstring
-    for masks.
-
-    Args:
-        s: distance factor, > 0.
-        src_uv, dst_uv: (2,) pixels (u, v).
-        texture: (H, W, 3) uint8 fill, usually `TextureSource.sample(rng, H, W)`.
-    """
-    s = check_positive(s, "s")
-    src = as_array(src_uv, "src_uv", (2,))
-    dst = as_array(dst_uv, "dst_uv", (2,))
+def _warp_content(
+    img: LabelledImage, s: float, src: np.ndarray, dst: np.ndarray, texture
+) -> tuple[np.ndarray, MaskList | None, MaskList | None]:
+    """(rgb, masks, masks_visib) of `img` under the pixel map u' = dst + (u - src) / s on the
+    same canvas (see `scale_translate`)."""
     H, W = img.height, img.width
     tex = _check_texture(texture, H, W)
     # Inverse map (dst pixel -> source pixel): u = src + s (u' - dst).
@@ -386,7 +384,36 @@ def scale_translate(img: LabelledImage, s: float, src_uv, dst_uv, texture) -> La
     rows = _nearest_index(H, s, float(off[1]), H)
     cols = _nearest_index(W, s, float(off[0]), W)
     covered = rows[1][:, None] & cols[1][None, :]
-    rgb = np.where(covered[..., None], warped, tex)
+    rgb = np.ascontiguousarray(np.where(covered[..., None], warped, tex))
+    masks, masks_visib = _resample_masks(img, lambda m: warp(m, cv2.BORDER_CONSTANT))
+    return rgb, masks, masks_visib
+
+
+def scale_translate(img: LabelledImage, s: float, src_uv, dst_uv, texture) -> LabelledImage:
+    """Scale the image content by 1/s and move source pixel `src_uv` to `dst_uv`.
+
+    A pixel u maps to u' = dst + (u - src) / s (s > 1 shrinks the content: the scene seen from
+    s times farther away; s < 1 enlarges it). The canvas size and K are kept; pixels whose
+    pre-image lies outside the image are taken from `texture` (H, W, 3) uint8, masks are False
+    there. Each labelled object is moved through its viewpoint under the real K:
+    (px, py) -> dst + ((px, py) - src) / s, distance -> distance * s, angles kept, so
+    ||t'|| = s ||t|| exactly. Unlabelled objects keep None (their masks move with the image).
+    The labels are approximate (module docstring), the more so the farther an object is from
+    `src_uv`; `zoom` gives the same pixels with exact labels.
+
+    RGB and mask coverage are resampled bilinearly after a Gaussian anti-alias blur of sigma
+    (s - 1) / 2 when shrinking (scikit-image's rescale convention); see the module docstring
+    for masks.
+
+    Args:
+        s: distance factor, > 0.
+        src_uv, dst_uv: (2,) pixels (u, v).
+        texture: (H, W, 3) uint8 fill, usually `TextureSource.sample(rng, H, W)`.
+    """
+    s = check_positive(s, "s")
+    src = as_array(src_uv, "src_uv", (2,))
+    dst = as_array(dst_uv, "dst_uv", (2,))
+    rgb, masks, masks_visib = _warp_content(img, s, src, dst, texture)
     poses: list[np.ndarray | None] = []
     for T in img.cam_from_obj:
         if T is None:
@@ -400,8 +427,61 @@ def scale_translate(img: LabelledImage, s: float, src_uv, dst_uv, texture) -> La
             distance=vp.distance * s,
         )
         poses.append(pascal3d.to_cam_from_obj(vp2, img.K))
-    masks, masks_visib = _resample_masks(img, lambda m: warp(m, cv2.BORDER_CONSTANT))
-    return LabelledImage(np.ascontiguousarray(rgb), img.K.copy(), poses, masks, masks_visib)
+    return LabelledImage(rgb, img.K.copy(), poses, masks, masks_visib)
+
+
+def zoom(img: LabelledImage, s: float, src_uv, dst_uv, texture) -> LabelledImage:
+    """The pixels of `scale_translate(img, s, src_uv, dst_uv, texture)` with exact labels.
+
+    The pixel map u' = dst + (u - src) / s is taken as a change of camera: K' = A K with
+    A = [[1/s, 0, dst_u - src_u / s], [0, 1/s, dst_v - src_v / s], [0, 0, 1]], i.e.
+    fx' = fx / s, fy' = fy / s, (cx', cy') = dst + ((cx, cy) - src) / s, and every pose (and
+    None) is kept. Guaranteed: a point that projects to u under (K, pose) projects to
+    dst + (u - src) / s under (K', pose), for every object, whatever its distance, depth extent
+    or place in the image (an object looks about as large as it would at distance d * s
+    under the original K). Masks are resampled as by `scale_translate`.
+
+    Args:
+        s: distance factor, > 0 (s < 1 enlarges the content).
+        src_uv, dst_uv: (2,) pixels (u, v).
+        texture: (H, W, 3) uint8 fill for the uncovered pixels.
+    """
+    s = check_positive(s, "s")
+    src = as_array(src_uv, "src_uv", (2,))
+    dst = as_array(dst_uv, "dst_uv", (2,))
+    rgb, masks, masks_visib = _warp_content(img, s, src, dst, texture)
+    A = np.array(
+        [[1.0 / s, 0.0, dst[0] - src[0] / s], [0.0, 1.0 / s, dst[1] - src[1] / s], [0, 0, 1]]
+    )
+    return LabelledImage(rgb, A @ img.K, list(img.cam_from_obj), masks, masks_visib)
+
+
+def mask_fidelity(mask, s: float) -> float:
+    """Estimated IoU, in [0, 1], between a mask resampled with distance factor s (by
+    `scale_translate` or `zoom`) and the true silhouette sampled at the output's pixel centres
+    (as a renderer, or c2f check's rasterizer, would); 1.0 for an empty mask.
+
+    The source mask placed each boundary of the silhouette only to within half a source pixel,
+    i.e. 1 / (2 s) output pixels; with the true boundary anywhere in that band, the resampled
+    boundary sits rho = 1 / (4 s) pixels off on average, and a pixel centre lies in between (a
+    pixel comes out wrong) along about rho of each unit of boundary. With P the boundary length
+    (pixel edges between mask and non-mask; the image border cuts the silhouette exactly and
+    does not count) and A the area, the estimate is (A - P rho) / (A + P rho) (0 when P rho >=
+    A): as if every wrong pixel were wrong on both sides, which is what an unlucky phase does
+    (a whole row off at two opposite edges). High for large compact masks; low for thin parts
+    (a chair's legs), slivers and small objects, whose pixels are mostly boundary, and the
+    lower the more the copy enlarges (s < 1).
+    """
+    m = np.asarray(mask, dtype=bool)
+    if m.ndim != 2:
+        raise ValueError(f"mask: expected shape (H, W), got {m.shape}")
+    s = check_positive(s, "s")
+    area = int(m.sum())
+    if area == 0:
+        return 1.0
+    rho = 0.25 / s
+    perimeter = int((m[:, 1:] != m[:, :-1]).sum() + (m[1:, :] != m[:-1, :]).sum())
+    return max(0.0, (area - perimeter * rho) / (area + perimeter * rho))
 
 
 def scale_about(img: LabelledImage, s: float, center_uv, texture) -> LabelledImage:
@@ -413,7 +493,12 @@ def scale_about(img: LabelledImage, s: float, center_uv, texture) -> LabelledIma
 
 
 def scale_augment(
-    img: LabelledImage, target_index: int, distance: float, texture, center: bool = True
+    img: LabelledImage,
+    target_index: int,
+    distance: float,
+    texture,
+    center: bool = True,
+    exact: bool = False,
 ) -> LabelledImage:
     """Put object `target_index` at `distance` (length units, under this image's K).
 
@@ -421,6 +506,11 @@ def scale_augment(
     canvas centre ((W - 1) / 2, (H - 1) / 2) (object-centred copies, as the reference trains
     on); otherwise the content is scaled about the target's origin pixel. All other objects
     move with the image. Usable on the fly in training data loaders.
+
+    Without `exact` (`scale_translate`) K is kept and the poses move (the target's distance
+    becomes `distance`; labels approximate, other objects' the more the farther they are from
+    the target). With `exact` (`zoom`) the same pixels come with K' = A K and the poses kept:
+    every label exact, the target seen as at `distance` under the original K.
 
     Args:
         target_index: index of a labelled object.
@@ -443,7 +533,7 @@ def scale_augment(
     s = distance / float(np.linalg.norm(T[:3, 3]))
     src = origin_pixel(T, img.K)
     dst = np.array([(img.width - 1) / 2.0, (img.height - 1) / 2.0]) if center else src
-    return scale_translate(img, s, src, dst, texture)
+    return (zoom if exact else scale_translate)(img, s, src, dst, texture)
 
 
 def random_translate(
@@ -471,3 +561,128 @@ def stratified_uniform(rng: np.random.Generator, lo: float, hi: float, n: int) -
         raise ValueError(f"lo, hi: expected finite lo < hi, got {lo!r}, {hi!r}")
     width = (hi - lo) / n
     return lo + width * (np.arange(n) + rng.uniform(0.0, 1.0, n))
+
+
+# --------------------------------------------------------------------------- occlusion and
+# background (the pixels change, the geometry does not: K, poses and full masks are kept)
+
+
+def labelled_foreground(img: LabelledImage) -> np.ndarray | None:
+    """(H, W) bool: the pixels of the labelled objects (cam_from_obj not None), the union of
+    their visible masks (an object's full mask where it has no visible mask, a superset of its
+    visible pixels). None when a labelled object has neither mask (its pixels are unknown).
+    Unlabelled objects (pose None) are not foreground, whatever masks they carry."""
+    out = np.zeros((img.height, img.width), bool)
+    for i, T in enumerate(img.cam_from_obj):
+        if T is None:
+            continue
+        m = img.masks_visib[i] if img.masks_visib is not None else None
+        if m is None and img.masks is not None:
+            m = img.masks[i]
+        if m is None:
+            return None
+        out |= m
+    return out
+
+
+def replace_background(img: LabelledImage, background, keep=None) -> LabelledImage:
+    """Composite the labelled objects onto `background`: a pixel keeps its value in `img.rgb`
+    when it belongs to a labelled object (`labelled_foreground`) or to `keep`, and takes
+    `background`'s otherwise.
+
+    Everything else stays exact and unchanged: K, every pose, every full and visible mask. A
+    kept pixel is bit-identical; a replaced pixel showed no labelled object, so no labelled
+    object's visible mask covers it; an object's occluded parts stay occluded, now by the
+    background. Pixels of unlabelled objects (pose None, e.g. occluders without labels) are
+    background here: they are replaced, and their masks, returned as they were, then describe
+    pixels that no longer show them.
+
+    Args:
+        img: the image; rgb (H, W, 3) uint8.
+        background: (H, W, 3) uint8, e.g. `TextureSource.sample(rng, H, W)`.
+        keep: optional (H, W) bool, more pixels to keep (e.g. labelled objects' pixels that
+            `img` does not carry as masks). Without it a labelled object with no mask at all
+            is an error (its pixels would be replaced).
+    """
+    bg = _check_texture(background, img.height, img.width, "background")
+    fg = labelled_foreground(img)
+    if keep is not None:
+        k = np.asarray(keep, dtype=bool)
+        if k.shape != (img.height, img.width):
+            raise ValueError(f"keep: expected shape ({img.height}, {img.width}), got {k.shape}")
+        fg = k if fg is None else fg | k
+    elif fg is None:
+        raise ValueError(
+            "replace_background: a labelled object has neither a visible nor a full mask, so "
+            "its pixels are unknown (pass keep=...)"
+        )
+    rgb = np.where(fg[..., None], img.rgb, bg)
+    return dataclasses.replace(img, rgb=np.ascontiguousarray(rgb))
+
+
+def random_boxes(
+    rng: np.random.Generator,
+    height: int,
+    width: int,
+    count: int,
+    area: tuple[float, float] | list[float],
+    within: tuple[int, int, int, int] | None = None,
+    aspect: tuple[float, float] = (0.3, 3.3),
+) -> list[tuple[int, int, int, int]]:
+    """`count` random rectangles (x0, y0, w, h), whole pixels, inside a (height, width) image.
+
+    Each has an area of a share uniform in `area` [lo, hi] of the reference box `within`
+    (x0, y0, w, h; default the whole image), an aspect ratio w / h log-uniform in `aspect`, and
+    its centre uniform in the reference box; a rectangle is shrunk to fit the image and then
+    shifted (never cut) to lie inside it. Random erasing's parameters (Zhong et al. 2020).
+    """
+    count = _check_int(count, "count")
+    lo, hi = float(area[0]), float(area[1])
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
+        raise ValueError(f"area: expected shares 0 < lo <= hi, got {list(area)}")
+    bx, by, bw, bh = within if within is not None else (0, 0, width, height)
+    ref_area = max(1, bw * bh)
+    boxes = []
+    for _ in range(count):
+        share = rng.uniform(lo, hi)
+        r = math.exp(rng.uniform(math.log(aspect[0]), math.log(aspect[1])))
+        w = int(np.clip(round(math.sqrt(share * ref_area * r)), 1, width))
+        h = int(np.clip(round(math.sqrt(share * ref_area / r)), 1, height))
+        cx, cy = rng.uniform(bx, bx + bw), rng.uniform(by, by + bh)
+        x0 = int(np.clip(round(cx - w / 2), 0, width - w))
+        y0 = int(np.clip(round(cy - h / 2), 0, height - h))
+        boxes.append((x0, y0, w, h))
+    return boxes
+
+
+def erase_boxes(img: LabelledImage, boxes, fills) -> LabelledImage:
+    """Random erasing as occlusion: paint each rectangle with its fill and remove its pixels
+    from every visible mask, as a real occluder in front of everything would.
+
+    Exact: K, poses and full (amodal) masks are unchanged; each visible mask loses exactly the
+    pixels of the rectangles and nothing else (it stays inside its full mask, masks stay
+    disjoint); pixels outside the rectangles are bit-identical. Objects without a visible mask
+    keep None (give one, e.g. all True, first when labels need the erased pixels).
+
+    Args:
+        img: the image; rgb (H, W, 3) uint8.
+        boxes: rectangles (x0, y0, w, h), whole pixels, inside the image (`random_boxes`).
+        fills: one (h, w, 3) uint8 patch per rectangle (noise, a texture crop, ...).
+    """
+    boxes = list(boxes)
+    fills = list(fills)
+    if len(fills) != len(boxes):
+        raise ValueError(f"fills: expected one per box ({len(boxes)}), got {len(fills)}")
+    H, W = img.height, img.width
+    rgb = img.rgb.copy()
+    erased = np.zeros((H, W), bool)
+    for i, (box, fill) in enumerate(zip(boxes, fills, strict=True)):
+        x0, y0, w, h = (_check_int(v, f"boxes[{i}]") for v in box)
+        if w <= 0 or h <= 0 or x0 < 0 or y0 < 0 or x0 + w > W or y0 + h > H:
+            raise ValueError(f"boxes[{i}]: expected a non-empty box inside {W} x {H}, got {box}")
+        rgb[y0 : y0 + h, x0 : x0 + w] = _check_texture(fill, h, w, f"fills[{i}]")
+        erased[y0 : y0 + h, x0 : x0 + w] = True
+    vis = img.masks_visib
+    if vis is not None:
+        vis = [None if m is None else m & ~erased for m in vis]
+    return dataclasses.replace(img, rgb=rgb, masks_visib=vis)

@@ -98,6 +98,85 @@ class AugmentConfig:
     contrast: float = _f(0.3, "colour jitter: contrast factor in [1 - x, 1 + x]")
     saturation: float = _f(0.3, "colour jitter: saturation factor in [1 - x, 1 + x]")
     hue: float = _f(0.03, "colour jitter: hue shift in [-x, x] turns")
+    grayscale_p: float = _f(
+        0.0, "probability of turning the image grey (luma, the same in all three channels)"
+    )
+    blur_p: float = _f(0.0, "probability of a Gaussian blur")
+    blur_sigma: list[float] = _f([0.5, 2.0], "Gaussian blur sigma range [lo, hi], pixels")
+    noise_p: float = _f(0.0, "probability of Gaussian sensor noise")
+    noise_std: list[float] = _f(
+        [2.0, 10.0],
+        "sensor noise standard deviation range [lo, hi], in 0-255 pixel units (one std per "
+        "sample, independent noise per pixel and channel)",
+    )
+    jpeg_p: float = _f(0.0, "probability of a JPEG encode / decode round trip (OpenCV)")
+    jpeg_quality: list[int] = _f([30, 90], "JPEG quality range [lo, hi], integers in [1, 100]")
+    erase_p: float = _f(
+        0.0,
+        "probability of random erasing: rectangles of noise or a texture patch over the "
+        "object, removed from its visible mask (occlusion; the full mask is kept)",
+    )
+    erase_area: list[float] = _f(
+        [0.05, 0.25],
+        "area of each erased rectangle, share range [lo, hi] of the object's box (its full "
+        "mask's, else its visible mask's, else the canvas); aspect ratio in [0.3, 3.3]",
+    )
+    erase_count: int = _f(1, "erase up to this many rectangles (uniform in 1..n)")
+    background_p: float = _f(
+        0.0,
+        "probability of replacing the background: every pixel outside the visible masks of "
+        "all labelled objects (any category or role) becomes a random photo / texture; "
+        "unlabelled occluders are replaced too",
+    )
+    backgrounds: str = _f(
+        "builtin",
+        "background images: builtin (offline photos + procedural), procedural, or a folder "
+        "of images",
+    )
+
+    def __post_init__(self) -> None:
+        problem = self.problem()
+        if problem is not None:
+            raise ValueError(f"{problem[0]}: {problem[1]}")
+
+    def problem(self) -> tuple[str, str] | None:
+        """(key, what is wrong) of the first out-of-range option added for the photometric,
+        erasing and background augmentation, or None. (The older options are checked by
+        TrainConfig.validate.)"""
+        for name in ("grayscale_p", "blur_p", "noise_p", "jpeg_p", "erase_p", "background_p"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, int | float) and 0.0 <= v <= 1.0):
+                return name, f"expected a probability in [0, 1], got {v!r}"
+        ranges: dict[str, tuple[Any, float, float, str, bool]] = {
+            "blur_sigma": (self.blur_sigma, 0.0, 50.0, "0 < lo <= hi <= 50", True),
+            "noise_std": (self.noise_std, 0.0, 255.0, "0 <= lo <= hi <= 255", False),
+            "jpeg_quality": (self.jpeg_quality, 1, 100, "integers 1 <= lo <= hi <= 100", False),
+            "erase_area": (self.erase_area, 0.0, 1.0, "shares 0 < lo <= hi <= 1", True),
+        }
+        for name, (r, least, most, want, open_lo) in ranges.items():
+            ok = isinstance(r, list | tuple) and len(r) == 2
+            ok = ok and all(
+                not isinstance(x, bool) and isinstance(x, int | float) and math.isfinite(x)
+                for x in r
+            )
+            if ok:
+                lo, hi = r
+                ok = (lo > least if open_lo else lo >= least) and lo <= hi <= most
+                if name == "jpeg_quality":
+                    ok = ok and all(int(x) == x for x in r)
+            if not ok:
+                return name, f"expected [lo, hi] with {want}, got {r!r}"
+        n = self.erase_count
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            return "erase_count", f"expected an integer >= 1, got {n!r}"
+        return None
+
+    def validate(self) -> None:
+        """Raise ConfigError naming `augment.KEY` when an option (see `problem`) is out of
+        range; for values set after construction (command-line flags)."""
+        problem = self.problem()
+        if problem is not None:
+            raise ConfigError(f"augment.{problem[0]}: {problem[1]}")
 
 
 @dataclass
@@ -193,6 +272,7 @@ class TrainConfig:
 
     def validate(self) -> None:
         """Raise ConfigError naming the first field with an impossible value."""
+        self.augment.validate()
         d, o = self.data, self.optim
         if len(d.image_size) != 2 or any(
             int(s) != s or s <= 0 or s % CANVAS_MULTIPLE for s in d.image_size

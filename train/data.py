@@ -6,8 +6,13 @@ A sample is one labelled object of one image. Per sample, all in the training ca
   augmented: scale augmentation with texture padding (docs/method.md section 3: content scaled by
   1 / s about the object, distance d' = d s), random 2D translation, horizontal flip (the
   mirrored pose of posecore.imageops.hflip: projecting the cuboid with it is the vertex
-  re-indexing by the mirror map), colour jitter. All through posecore.imageops, which keeps K
-  and the poses exact.
+  re-indexing by the mirror map); then, each with its own probability (all off by default):
+  background replacement (every pixel outside the visible masks of all labelled objects
+  from a random photo / texture, posecore.imageops.replace_background), random erasing
+  (rectangles of noise or texture over the object, removed from its visible mask:
+  posecore.imageops.erase_boxes); colour jitter; then grayscale, Gaussian blur, Gaussian
+  sensor noise and a JPEG round trip (`photometric`). All through posecore.imageops or pure
+  functions here, which keep K, the poses and the full masks exact.
 * the category's cuboid vertices projected with the final pose: pixel (u, v) of every vertex
   and which are visible: exact z-buffer against the cuboid itself (posecore.diff), inside the
   image (every test per vertex, no any/all confusion), and on the object's visible mask
@@ -18,6 +23,11 @@ A sample is one labelled object of one image. Per sample, all in the training ca
 Randomness: every sample carries its own seed (`SampleKey.seed`), drawn by `StepSampler` from
 (config seed, step, micro-batch, rank), so a sample is reproducible alone, the data order
 depends only on the step (resume continues it exactly) and not on the worker that loads it.
+Background replacement, erasing and the photometric ops each draw from their own stream,
+jumped off the sample's generator at the start of each attempt without consuming it
+(`_side_streams`): switching them on or off changes nothing else of a sample (its geometry,
+vertex labels and background pixels are the same), and with all of them off (the default)
+samples are exactly those of before they existed.
 A sample that cannot be read (missing or corrupt file) is skipped with a warning and replaced
 by another drawn from the same seed; so is one with too few visible vertices (no warning).
 """
@@ -31,6 +41,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -54,9 +65,14 @@ __all__ = [
     "ObjectSampleDataset",
     "build_index",
     "collate",
+    "add_noise",
+    "blur",
     "color_jitter",
+    "grayscale",
+    "jpeg_roundtrip",
     "make_loader",
     "make_texture_source",
+    "photometric",
     "validation_keys",
 ]
 
@@ -345,6 +361,63 @@ def color_jitter(
     return (img + 0.5).astype(np.uint8)
 
 
+# Photometric ops: RGB uint8 (H, W, 3) -> RGB uint8 (H, W, 3), same shape; they change pixel
+# values only, never the geometry, so K, poses, masks and vertex labels stay exact.
+
+
+def grayscale(rgb: np.ndarray) -> np.ndarray:
+    """Luma Y = 0.299 R + 0.587 G + 0.114 B (OpenCV's, rounded) in all three channels."""
+    y = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
+    return np.repeat(y[:, :, None], 3, axis=2)
+
+
+def blur(rgb: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian blur of standard deviation `sigma` pixels (> 0; kernel about 6 sigma wide,
+    borders reflected), per channel."""
+    if not (math.isfinite(sigma) and sigma > 0):
+        raise ValueError(f"sigma: expected a number > 0, got {sigma!r}")
+    return cv2.GaussianBlur(np.ascontiguousarray(rgb), (0, 0), sigmaX=float(sigma))
+
+
+def add_noise(rgb: np.ndarray, rng: np.random.Generator, std: float) -> np.ndarray:
+    """Sensor noise: independent Gaussian noise of standard deviation `std` in 0-255 pixel
+    units per pixel and channel, rounded and clipped to [0, 255]."""
+    if not (math.isfinite(std) and std >= 0):
+        raise ValueError(f"std: expected a number >= 0, got {std!r}")
+    noise = rng.standard_normal(rgb.shape, dtype=np.float32) * np.float32(std)
+    return np.clip(rgb.astype(np.float32) + noise + 0.5, 0, 255).astype(np.uint8)
+
+
+def jpeg_roundtrip(rgb: np.ndarray, quality: int) -> np.ndarray:
+    """Encode as JPEG at `quality` (1-100, OpenCV's encoder, 4:2:0 chroma) and decode again:
+    blocking, ringing and chroma bleeding as in compressed photos. Deterministic."""
+    q = int(quality)
+    if q != quality or not 1 <= q <= 100:
+        raise ValueError(f"quality: expected an integer in [1, 100], got {quality!r}")
+    bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
+    ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, q])
+    if not ok:  # pragma: no cover - OpenCV encodes any uint8 image
+        raise RuntimeError("JPEG encoding failed")
+    return cv2.cvtColor(cv2.imdecode(buf, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+
+
+def photometric(rgb: np.ndarray, rng: np.random.Generator, a: AugmentConfig) -> np.ndarray:
+    """The camera-like ops of `a` in the order light meets a sensor: grayscale (grayscale_p),
+    blur (blur_p, sigma uniform in blur_sigma), sensor noise (noise_p, std uniform in
+    noise_std), JPEG (jpeg_p, quality uniform in jpeg_quality). RGB uint8 (H, W, 3) in and
+    out. An op with probability 0 draws nothing from `rng` (defaults keep the stream)."""
+    if a.grayscale_p > 0 and rng.uniform() < a.grayscale_p:
+        rgb = grayscale(rgb)
+    if a.blur_p > 0 and rng.uniform() < a.blur_p:
+        rgb = blur(rgb, float(rng.uniform(a.blur_sigma[0], a.blur_sigma[1])))
+    if a.noise_p > 0 and rng.uniform() < a.noise_p:
+        rgb = add_noise(rgb, rng, float(rng.uniform(a.noise_std[0], a.noise_std[1])))
+    if a.jpeg_p > 0 and rng.uniform() < a.jpeg_p:
+        lo, hi = a.jpeg_quality
+        rgb = jpeg_roundtrip(rgb, int(rng.integers(int(lo), int(hi) + 1)))
+    return rgb
+
+
 # --------------------------------------------------------------------------- dataset
 
 
@@ -394,7 +467,13 @@ class ObjectSampleDataset(Dataset):
         }
         self.categories = list(categories)
         self.train_mode = train_mode
+        augment.validate()  # values set by flags after construction
+        if train_mode and augment.background_p > 0:
+            spec = augment.backgrounds
+            if spec not in ("", "builtin", "procedural") and not Path(spec).is_dir():
+                raise DataError(f"augment.backgrounds: {spec} is not a folder of images")
         self._textures: TextureSource | None = None  # built lazily in each worker process
+        self._backgrounds: TextureSource | None = None
         self._bad: set[tuple[int, int]] = set()
         self._scenes: dict[str, dict[int, records.FrameRecord]] = {}
 
@@ -411,6 +490,14 @@ class ObjectSampleDataset(Dataset):
             self._textures = make_texture_source(self.aug.textures)
         return self._textures
 
+    @property
+    def backgrounds(self) -> TextureSource:
+        """augment.backgrounds' source (the padding textures' own object when the same)."""
+        if self._backgrounds is None:
+            same = self.aug.backgrounds == self.aug.textures
+            self._backgrounds = self.textures if same else make_texture_source(self.aug.backgrounds)
+        return self._backgrounds
+
     # ------------------------------------------------------------------ loading
 
     def _frame(self, scene: str, im_id: int) -> records.FrameRecord:
@@ -426,10 +513,15 @@ class ObjectSampleDataset(Dataset):
             raise records.RecordError(f"{scene}: no labels of image {im_id}")
         return frames[im_id]
 
-    def _load(self, source: int, ref: ObjectRef) -> LabelledImage:
+    def _load(self, source: int, ref: ObjectRef, foreground: bool = False) -> LabelledImage:
         """The image with the target and the other objects of its category (target first),
         translations in the category cuboid's units; the target's visible mask where the
-        dataset has one, every such object's full mask."""
+        dataset has one, every such object's full mask.
+
+        With `foreground`, one more entry (pose None) comes last: as its full mask, the union
+        of the visible masks of every labelled object of the image (any category or role; an
+        object's full mask where it has no visible one), or None when a labelled object has
+        neither: the pixels that background replacement keeps (`_split_foreground`)."""
         src = self.index.sources[source]
         scene = Path(ref.scene)
         try:
@@ -458,7 +550,37 @@ class ObjectSampleDataset(Dataset):
                 if g == ref.gt_id
                 else None
             )
-        return LabelledImage(rgb, frame.camera.K, poses, masks, visib)
+        labels: list[np.ndarray | None] = list(poses)
+        if foreground:
+            labels.append(None)
+            masks.append(self._foreground(scene, ref, frame, (H, W), visib[0], masks[0]))
+            visib.append(None)
+        return LabelledImage(rgb, frame.camera.K, labels, masks, visib)
+
+    @staticmethod
+    def _foreground(
+        scene: Path,
+        ref: ObjectRef,
+        frame: records.FrameRecord,
+        shape: tuple[int, int],
+        target_visib: np.ndarray | None,
+        target_full: np.ndarray | None,
+    ) -> np.ndarray | None:
+        """Union of every labelled object's visible mask (full mask where none), or None."""
+        out = np.zeros(shape, bool)
+        for g, o in enumerate(frame.objects):
+            if o.cam_from_obj is None:
+                continue
+            if g == ref.gt_id:
+                m = target_visib if target_visib is not None else target_full
+            else:
+                m = _read_optional_mask(records.mask_path(scene, ref.im_id, g, visible=True), shape)
+                if m is None:
+                    m = _read_optional_mask(records.mask_path(scene, ref.im_id, g), shape)
+            if m is None:
+                return None
+            out |= m
+        return out
 
     def _fit_canvas(self, img: LabelledImage, rng: np.random.Generator | None) -> LabelledImage:
         """Resize to fit the canvas keeping the aspect ratio, pad the rest (centred; with a
@@ -474,7 +596,18 @@ class ObjectSampleDataset(Dataset):
             img = imageops.pad(img, left, top, W - w - left, H - h - top, fill=fill)
         return img
 
-    def _augment(self, img: LabelledImage, rng: np.random.Generator) -> LabelledImage:
+    def _augment(
+        self,
+        img: LabelledImage,
+        rng: np.random.Generator,
+        side: tuple[np.random.Generator, ...] | None = None,
+        foreground: bool = False,
+    ) -> LabelledImage:
+        """Geometry (scale, translation, flip) and colour jitter from `rng`; background
+        replacement when `foreground` (the image carries `_load`'s foreground entry last; it
+        is removed here), random erasing and the photometric ops from the `side` streams
+        (`_side_streams`: background, erasing, photometric). Order: geometry, background,
+        erasing, colour jitter, photometric."""
         a = self.aug
         H, W = img.height, img.width
         lo, hi = a.scale_range
@@ -493,8 +626,48 @@ class ObjectSampleDataset(Dataset):
             )
         if rng.uniform() < a.hflip_p:
             img = imageops.hflip(img)
+        if foreground and side is not None:
+            img, keep = _split_foreground(img)
+            if keep is not None:
+                # Keep what the carried union says and every mask the image still has: the
+                # target's visible pixels are kept whatever the resampling did.
+                bg = self.backgrounds.sample(side[0], H, W)
+                img = imageops.replace_background(img, bg, keep=keep)
+        if side is not None and a.erase_p > 0 and side[1].uniform() < a.erase_p:
+            img = self._erase(img, side[1])
         rgb = color_jitter(img.rgb, rng, a.brightness, a.contrast, a.saturation, a.hue)
+        if side is not None:
+            rgb = photometric(rgb, side[2], a)
         return LabelledImage(rgb, img.K, img.cam_from_obj, img.masks, img.masks_visib)
+
+    def _erase(self, img: LabelledImage, rng: np.random.Generator) -> LabelledImage:
+        """Random erasing over the target: 1..erase_count rectangles (`imageops.random_boxes`
+        in the target's box), each filled with uniform noise or a texture patch (even odds),
+        and removed from the target's visible mask (made all True first if it had none)."""
+        a = self.aug
+        H, W = img.height, img.width
+        full = img.masks[0] if img.masks else None
+        visib = img.masks_visib[0] if img.masks_visib else None
+        ref_box = None
+        for m in (full, visib):
+            if m is not None and m.any():
+                ys, xs = np.nonzero(m)
+                x0, y0 = int(xs.min()), int(ys.min())
+                ref_box = (x0, y0, int(xs.max()) - x0 + 1, int(ys.max()) - y0 + 1)
+                break
+        n = int(rng.integers(1, a.erase_count + 1))
+        boxes = imageops.random_boxes(rng, H, W, n, a.erase_area, within=ref_box)
+        fills = []
+        for _x, _y, w, h in boxes:
+            if rng.uniform() < 0.5:
+                fills.append(rng.integers(0, 256, (h, w, 3), dtype=np.uint8))
+            else:
+                fills.append(self.textures.sample(rng, h, w))
+        if visib is None:
+            vis: list[np.ndarray | None] = list(img.masks_visib or [None] * img.n_objects)
+            vis[0] = np.ones((H, W), bool)
+            img = LabelledImage(img.rgb, img.K, img.cam_from_obj, img.masks, vis)
+        return imageops.erase_boxes(img, boxes, fills)
 
     # ------------------------------------------------------------------ labels
 
@@ -558,15 +731,18 @@ class ObjectSampleDataset(Dataset):
         for _attempt in range(self.data.max_resample + 1):
             ref = self.refs(source)[index]
             if (source, index) not in self._bad:
+                side = _side_streams(rng) if self.train_mode and _side_ops(self.aug) else None
+                p_bg = self.aug.background_p
+                foreground = side is not None and p_bg > 0 and bool(side[0].uniform() < p_bg)
                 try:
-                    img = self._load(source, ref)
+                    img = self._load(source, ref, foreground)
                 except SampleError as exc:
                     self._bad.add((source, index))
                     warnings.warn(f"skipping a bad sample: {exc}", stacklevel=2)
                 else:
                     img = self._fit_canvas(img, rng if self.train_mode else None)
                     if self.train_mode:
-                        img = self._augment(img, rng)
+                        img = self._augment(img, rng, side, foreground)
                     labels = self._labels(img, ref.category, rng)
                     if labels is not None:
                         return {
@@ -589,6 +765,37 @@ class ObjectSampleDataset(Dataset):
             f"no usable sample after {self.data.max_resample + 1} attempts from "
             f"{self.index.sources[source].path} (files unreadable, or objects not visible)"
         )
+
+
+def _side_ops(a: AugmentConfig) -> bool:
+    """Whether any op that draws from the side streams is on."""
+    probs = (a.background_p, a.erase_p, a.grayscale_p, a.blur_p, a.noise_p, a.jpeg_p)
+    return any(p > 0 for p in probs)
+
+
+def _side_streams(rng: np.random.Generator) -> tuple[np.random.Generator, ...]:
+    """(background, erasing, photometric) generators: `rng`'s bit generator jumped by 1, 2 and
+    3 x 2^128 draws (PCG64.jumped), independent of each other and of `rng`, which is left
+    untouched; deterministic functions of `rng`'s state."""
+    bits: Any = rng.bit_generator  # PCG64 for default_rng; jumped() is not on BitGenerator
+    return tuple(np.random.Generator(bits.jumped(k)) for k in (1, 2, 3))
+
+
+def _split_foreground(img: LabelledImage) -> tuple[LabelledImage, np.ndarray | None]:
+    """`_load`'s last entry (the foreground union, pose None) off the image: (the image
+    without it, its mask or None)."""
+    n = img.n_objects - 1
+    keep = img.masks[n] if img.masks is not None else None
+    return (
+        LabelledImage(
+            img.rgb,
+            img.K,
+            img.cam_from_obj[:n],
+            img.masks[:n] if img.masks is not None else None,
+            img.masks_visib[:n] if img.masks_visib is not None else None,
+        ),
+        keep,
+    )
 
 
 def _safe_category(obj: records.ObjectRecord, info: records.DatasetInfo) -> str | None:

@@ -1,0 +1,74 @@
+# cpu.yaml with the transfer augmentations on (docs/method.md section 3): the same model,
+# schedule and canvas, but every sample drawn with stronger colour jitter, camera-like
+# degradations, cut-out occlusion and a replaced background, so that features learnt on
+# synthetic renders depend less on their look (lighting, colours, clean pixels, the renders'
+# backgrounds) and more on the object. Every op keeps K, pose and masks exact.
+#
+# Everything outside `augment` is cpu.yaml's (see its notes: EfficientNet-Lite0, 192 x 256,
+# 2 CPU cores). Its timing and accuracy figures were measured for cpu.yaml, not for this
+# preset, whose task is harder (accuracy on the toy set is not expected to match). Loading a
+# 192 x 256 toy sample took a median 20.5 ms here against 19.2 ms for cpu.yaml (25.5 ms with
+# every new op at p = 1; one thread, a shared 2-core machine), in the loader worker, hidden
+# behind about 100 ms of training per image (cpu.yaml: ~9.5 images/s).
+data:
+  image_size: [192, 256]
+  workers: 1
+  val_max_images: 48
+augment:
+  scale_range: [0.7, 1.4]
+  scale_p: 0.5
+  translate: 0.15
+  hflip_p: 0.5
+  textures: builtin
+  # Stronger colour jitter: real photos differ far more in exposure and white balance than
+  # renders of one studio; the hue shift stays moderate, as hue still tells parts apart.
+  brightness: 0.5
+  contrast: 0.5
+  saturation: 0.6
+  hue: 0.08
+  # Colour-blind now and then (grey photos exist, and it forces shape cues).
+  grayscale_p: 0.1
+  # Defocus-like softness: renders are sharper than phone photos.
+  blur_p: 0.3
+  blur_sigma: [0.5, 1.5]
+  # Sensor noise in 0-255 units, up to a dim indoor shot's.
+  noise_p: 0.3
+  noise_std: [2.0, 8.0]
+  # Compression artefacts of web photos (PASCAL3D+ images are JPEGs).
+  jpeg_p: 0.3
+  jpeg_quality: [40, 90]
+  # Cut-out occlusion: up to 2 rectangles of 5-20% of the object's box, removed from its
+  # visible mask (so those vertices are trained as occluded, like a real occluder).
+  erase_p: 0.4
+  erase_area: [0.05, 0.2]
+  erase_count: 2
+  # Half the samples on a random photo / texture instead of the render's own background;
+  # the labelled objects' pixels are kept bit-identical.
+  background_p: 0.5
+  backgrounds: builtin
+model:
+  backbone: efficientnet_lite0
+  pretrained: imagenet
+  feature_dim: 128
+  decoder_channels: 128
+  freeze_encoder_bn: true
+memory:
+  n_vertices: 1100
+  momentum: 0.96
+  clutter_size: 2560
+optim:
+  optimizer: adamw
+  lr: 1.0e-3
+  weight_decay: 1.0e-4
+  batch_size: 8
+  accumulate: 1
+  max_steps: 700
+  warmup_steps: 30
+  schedule: cosine
+  min_lr_ratio: 0.05
+  clip_grad_norm: 5.0
+  amp: false
+log_every: 10
+val_every: 200
+checkpoint_every: 200
+threads: 2
