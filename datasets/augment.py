@@ -2,12 +2,26 @@
 docs/method.md section 3).
 
 For each labelled target object of each image, K object-centred copies are written (default
-14): copy k puts the object at a target distance drawn uniformly in the k-th of K equal bins
-of a distance range. Each copy is `posecore.imageops.scale_augment`: the content is scaled by
-1/s (s = target distance / source distance), the object's origin pixel moves to the canvas
-centre, the uncovered canvas is filled with a random texture, K is kept, and every object's
-pose moves through its PASCAL3D+ viewpoint so that d' = d * s exactly and the labels still
-project onto the object.
+14): copy k shows the object as it would look at a target distance drawn uniformly in the k-th
+of K equal bins of a distance range. Each copy is `posecore.imageops.scale_augment(...,
+exact=True)`: the content is scaled by 1/s (s = target distance / source distance), the
+object's origin pixel moves to the canvas centre, the uncovered canvas is filled with a random
+texture, and the copy's camera is the source's zoomed by 1/s (K' = A K for the pixel map A:
+fx' = fx / s, principal point moved with the content) while every pose is kept. So every label
+of every object in the copy is exact, however far the object is from the target. (Keeping K
+and moving each pose through its viewpoint to d * s instead, as the on-the-fly training
+augmentation does for its one target, is only approximate and throws the labels of objects
+far from the target far off their pixels: enlarged copies had neighbours with model IoU 0.)
+Under the source's focal the target is at the drawn distance (d f / f' = d s); under the
+copy's own focal, at the drawn reference distance or apparent size, exactly.
+
+A copy knows each silhouette only to half a source pixel (1 / (2 s) of its own pixels): an
+object whose resampled full mask is too coarse to agree with its exact label
+(`posecore.imageops.mask_fidelity` below `MIN_MASK_FIDELITY`, c2f check's IoU threshold: thin
+parts, slivers at the border and small objects, the more so the more a copy enlarges) keeps
+its masks but loses its label in that copy (unlabelled, its augment record says
+`label_dropped`); a copy whose target would lose it is not made. Both are counted in the
+summary.
 
 The distance range is camera-independent, in one of two forms:
 
@@ -21,14 +35,16 @@ The distance range is camera-independent, in one of two forms:
   d = f D / (a W) for a in [A, B]; the bins are equal in distance, as in the reference.
 
 Output: a dataset in our format; dataset.json is the input's with this command as generator
-(resolved options, seed, source); models/ are hard-linked (or copied). Output scene ids are the
-input's; images are numbered 0, 1, ... per scene in the order (source image, target, bin). Each
-copy's scene_gt_c2f entries carry `augment` {src_split, src_scene_id, src_im_id, src_gt_id,
-target_gt_id, bin, distance, s, seed, center}; the copy is regenerated alone from its seed
-(distances from the object's seed, the texture from [seed, bin]). Depth is not written (a 2D
-edit). Masks are resampled exactly (nearest); scene_gt_info, occ_ratio, level and occluders are
-recomputed from them; trunc_ratio is estimated from the source's (the part of the silhouette
-outside the source image counts as outside).
+(resolved options, seed, source, the level bins used) and `files` the input's less depth;
+models/ are hard-linked (or copied). Output scene ids are the input's; images are numbered 0,
+1, ... per scene in the order (source image, target, bin). Each copy's scene_gt_c2f entries
+carry `augment` {src_split, src_scene_id, src_im_id, src_gt_id, target_gt_id, bin, distance
+(the target's, under the source's K), s, seed, center}; the copy is regenerated alone from its
+seed (distances from the object's seed, the texture from [seed, bin]). Depth is not written (a
+2D edit). Masks are resampled with the image (posecore.imageops, by coverage); scene_gt_info,
+occ_ratio, level (in the bins the source recorded) and occluders are recomputed from them;
+trunc_ratio is estimated from the source's (the part of the silhouette outside the source image
+counts as outside).
 """
 
 from __future__ import annotations
@@ -47,6 +63,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from datasets.check import MIN_IOU
 from datasets.derive import (
     InputError,
     SourceImage,
@@ -65,18 +82,25 @@ from datasets.derive import (
     resolve_splits,
     run_command,
     seed_for,
+    source_level_bins,
     write_header_last,
     write_image_files,
 )
 from posecore import pascal3d, records
 from posecore.cuboid import diagonal
-from posecore.imageops import LabelledImage, scale_augment, stratified_uniform
-from posecore.levels import DEFAULT_LEVEL_BINS, level_of
+from posecore.imageops import LabelledImage, mask_fidelity, scale_augment, stratified_uniform
+from posecore.levels import level_of
 from posecore.pascal3d import PASCAL3D_VIEWPORT
 from posecore.records import DatasetInfo, FrameRecord, GTInfo, ObjectRecord
 from posecore.textures import TextureSource
 
-__all__ = ["AugmentConfig", "AugmentSummary", "distance_bounds", "main", "run"]
+__all__ = ["MIN_MASK_FIDELITY", "AugmentConfig", "AugmentSummary", "distance_bounds", "main", "run"]
+
+#: An object's label is kept in a copy only where the estimated IoU of its resampled full mask
+#: with its true silhouette (posecore.imageops.mask_fidelity) reaches c2f check's threshold.
+MIN_MASK_FIDELITY = MIN_IOU
+#: Why a label or a copy is dropped (summary lines).
+_COARSE = "full mask too coarse after resampling (mask_fidelity < MIN_MASK_FIDELITY)"
 
 
 @dataclass
@@ -126,6 +150,10 @@ class AugmentSummary:
     copies: int = 0
     scenes_written: int = 0
     skipped_objects: Counter = field(default_factory=Counter)
+    #: copies not made, by reason.
+    skipped_copies: Counter = field(default_factory=Counter)
+    #: labels of non-target objects dropped in copies (the objects kept unlabelled).
+    dropped_labels: int = 0
     failed_scenes: list[str] = field(default_factory=list)
     seconds: float = 0.0
 
@@ -137,6 +165,13 @@ class AugmentSummary:
         ]
         for reason, n in self.skipped_objects.most_common():
             lines.append(f"  {n} object(s) not augmented: {reason}")
+        for reason, n in self.skipped_copies.most_common():
+            lines.append(f"  {n} copies not made: {reason}")
+        if self.dropped_labels:
+            lines.append(
+                f"  {self.dropped_labels} label(s) of other objects dropped in copies (kept "
+                f"unlabelled, with their masks): {_COARSE}"
+            )
         for msg in self.failed_scenes[:10]:
             lines.append(f"  scene skipped: {msg}")
         if len(self.failed_scenes) > 10:
@@ -204,6 +239,7 @@ def _copy_objects(
     src_uv: np.ndarray,
     dst_uv: np.ndarray,
     meta: dict[str, Any],
+    level_bins: dict[int, tuple[float, float]],
 ) -> list[ObjectRecord]:
     """The object records of one copy (labels, per-object figures, provenance)."""
     objs = []
@@ -218,7 +254,7 @@ def _copy_objects(
         if full is not None and vis is not None:
             gt_info = gt_info_from_masks(full, vis)
             c.occ_ratio = occ_ratio_of(full, vis)
-            c.level = None if c.occ_ratio is None else level_of(c.occ_ratio, DEFAULT_LEVEL_BINS)
+            c.level = None if c.occ_ratio is None else level_of(c.occ_ratio, level_bins)
             src_full = mask_of(img.masks, j)
             n_src = int(src_full.sum()) if src_full is not None else 0
             if c.trunc_ratio is not None and c.trunc_ratio < 1.0 and n_src:
@@ -244,8 +280,27 @@ def _copy_objects(
             c.occluders = {k: int(round(v * area)) for k, v in c.occluders.items()}
         c.extra = dict(c.extra)
         c.extra["augment"] = {**meta, "src_gt_id": j}
+        if T is None and o.cam_from_obj is not None:
+            c.extra["augment"]["label_dropped"] = True
         objs.append(ObjectRecord(o.obj_id, T, gt_info, c))
     return objs
+
+
+def _drop_coarse_labels(img: LabelledImage, s: float) -> tuple[LabelledImage, list[int]]:
+    """`img` without the labels of objects whose full mask is too coarse after resampling
+    with distance factor s (MIN_MASK_FIDELITY), and their indices. Masks are kept: they are
+    still the best account of where the object's pixels are."""
+    if img.masks is None:
+        return img, []
+    poses = list(img.cam_from_obj)
+    dropped = []
+    for j, (T, m) in enumerate(zip(poses, img.masks, strict=True)):
+        if T is not None and m is not None and mask_fidelity(m, s) < MIN_MASK_FIDELITY:
+            poses[j] = None
+            dropped.append(j)
+    if not dropped:
+        return img, []
+    return dataclasses.replace(img, cam_from_obj=poses), dropped
 
 
 def augment_image(
@@ -258,6 +313,7 @@ def augment_image(
     """All copies of one source image: [(copy, its object records)], in (target, bin) order."""
     img = src.image
     diameters = _category_diameters(info)
+    level_bins = source_level_bins(info)
     out = []
     for gt_id, o in enumerate(src.frame.objects):
         if not is_target(o):
@@ -284,11 +340,16 @@ def augment_image(
         for k, dist in enumerate(distances):
             texture = textures.sample(np.random.default_rng([seed, k]), img.height, img.width)
             try:
-                aug = scale_augment(img, gt_id, float(dist), texture, center=cfg.center)
-            except ValueError as exc:  # another object of the image cannot move (behind)
-                summary.skipped_objects[f"copy failed ({exc})"] += 1
+                aug = scale_augment(img, gt_id, float(dist), texture, center=cfg.center, exact=True)
+            except ValueError as exc:  # not expected: the target was checked above
+                summary.skipped_copies[f"failed ({exc})"] += 1
                 continue
             s = float(dist) / d
+            aug, dropped = _drop_coarse_labels(aug, s)
+            if gt_id in dropped:
+                summary.skipped_copies[f"the target's {_COARSE}"] += 1
+                continue
+            summary.dropped_labels += len(dropped)
             meta = {
                 "src_split": src.split,
                 "src_scene_id": src.scene_id,
@@ -300,7 +361,8 @@ def augment_image(
                 "seed": seed,
                 "center": cfg.center,
             }
-            out.append((aug, _copy_objects(src, aug, info, s, src_uv, dst_uv, meta)))
+            objs = _copy_objects(src, aug, info, s, src_uv, dst_uv, meta, level_bins)
+            out.append((aug, objs))
     return out
 
 
@@ -339,7 +401,8 @@ def run(
                 summary.scenes_written += 1
                 summary.copies += n
     config = {**cfg.to_dict(), "textures": textures.description}
-    write_header_last(out, src, info, "augment", config, cfg.seed)
+    written = ("rgb", "mask", "mask_visib")  # depth is not written: a 2D edit
+    write_header_last(out, src, info, "augment", config, cfg.seed, written)
     summary.seconds = time.perf_counter() - t0
     return summary
 

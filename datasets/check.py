@@ -11,6 +11,11 @@ What is checked, per file (each problem is a `Defect` naming the file, relative 
   scene_gt_c2f.json is the same pose as cam_R_m2c / cam_t_m2c (posecore.pascal3d, one K).
 * Masks: of the rgb's size; each visible mask inside its full mask; visible masks disjoint
   between the objects of an image; no mask file without an object.
+* Declared files: a depth EXR, full mask or visible mask that dataset.json's `files` declares
+  (posecore.records.DatasetInfo.files) is required for every image / object: a missing one is
+  a defect. Undeclared kinds (all of them for datasets written before `files` existed) are
+  optional and checked where present; the summary says once, per kind, when a dataset has none
+  of them ("no amodal masks in this dataset") or only some.
 * Ratios: scene_gt_info px counts, bbox_visib and visib_fract agree with the masks;
   occ_ratio = (|mask| - |mask_visib|) / |mask| (or 1 - visib_fract without masks); level is
   the bin of occ_ratio (posecore.levels.DEFAULT_LEVEL_BINS, or the bins dataset.json's generator
@@ -33,6 +38,7 @@ from __future__ import annotations
 import argparse
 import re
 import sys
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -56,7 +62,7 @@ VIEWPOINT_ROT_TOL = 1e-5  # radians
 VIEWPOINT_T_TOL = 1e-5  # relative to the distance
 
 
-def _generator_chain(generator: Any) -> list[dict[str, Any]]:
+def generator_chain(generator: Any) -> list[dict[str, Any]]:
     """A dataset's generator and those of the datasets it derives from (`c2f augment` and
     `c2f occlude` keep the input's generator under source.generator), nearest first."""
     chain = []
@@ -65,6 +71,22 @@ def _generator_chain(generator: Any) -> list[dict[str, Any]]:
         source = generator.get("source")
         generator = source.get("generator") if isinstance(source, dict) else None
     return chain
+
+
+def parse_level_bins(value: Any) -> dict[int, tuple[float, float]]:
+    """Level bins {level: (lo, hi)} from recorded data (a {level: [lo, hi]} mapping or a list
+    indexed by level); ValueError when malformed."""
+    try:
+        items = value.items() if isinstance(value, dict) else enumerate(value)
+        return {int(k): (float(b[0]), float(b[1])) for k, b in items}
+    except (TypeError, ValueError, IndexError, KeyError):
+        raise ValueError(f"malformed level bins {value!r:.80}") from None
+
+
+def recorded_level_bins(generator: Any) -> Any:
+    """The level bins recorded nearest in a dataset's generator chain (unparsed), or None."""
+    recorded = [b for b in (_bins_in(g) for g in generator_chain(generator)) if b is not None]
+    return recorded[0] if recorded else None
 
 
 def _bins_in(generator: dict[str, Any]) -> Any:
@@ -102,6 +124,8 @@ class CheckReport:
     masks: int = 0
     #: (kind "model IoU" | "cuboid coverage", score) per projected object.
     projections: list[tuple[str, float]] = field(default_factory=list)
+    #: remarks on the dataset as a whole (e.g. "no amodal masks in this dataset"), not defects.
+    notes: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -118,7 +142,7 @@ class CheckReport:
                         f"labels vs masks: {kind} min {min(s):.3f}, median "
                         f"{float(np.median(s)):.3f} over {len(s)} object(s)"
                     )
-            tail = "; " + "; ".join(figures) if figures else ""
+            tail = "; " + "; ".join(figures + self.notes) if figures or self.notes else ""
             return (
                 f"c2f check {self.root}: OK ({self.splits} split(s), {self.scenes} scene(s), "
                 f"{self.images} image(s), {self.objects} object(s) of which {self.labelled} "
@@ -126,6 +150,7 @@ class CheckReport:
             )
         lines = [f"c2f check {self.root}: {len(self.defects)} defect(s)"]
         lines += [f"  {d}" for d in self.defects]
+        lines += [f"  note: {n}" for n in self.notes]
         return "\n".join(lines)
 
 
@@ -139,6 +164,14 @@ _PATH_RE = re.compile(
 _bbox = records.bbox_of_mask
 
 
+#: What the summary calls each optional per-image file kind, and what it is counted over.
+_KIND_NAMES = {
+    "depth": ("depth", "image(s)"),
+    "mask": ("amodal masks", "object(s)"),
+    "mask_visib": ("visible masks", "object(s)"),
+}
+
+
 class _Checker:
     def __init__(self, root: Path, project: bool, level_bins, min_iou: float | None):
         self.root = root
@@ -150,6 +183,11 @@ class _Checker:
         self.min_coverage = MIN_CUBOID_COVERAGE
         self.meshes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.cuboids: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        #: the per-image kinds dataset.json declares (required), or None (undeclared)
+        self.declared: frozenset[str] | None = None
+        #: per optional kind: files looked for, files found
+        self.wanted: Counter[str] = Counter()
+        self.found: Counter[str] = Counter()
 
     # ------------------------------------------------------------------ reporting
 
@@ -184,11 +222,14 @@ class _Checker:
             self.info = records.read_dataset_info(self.root)
         except RecordError as exc:
             self.record_error(exc, self.root / "dataset.json")
-        chain = _generator_chain(self.info.generator if self.info else None)
+        if self.info is not None and self.info.files is not None:
+            self.declared = frozenset(self.info.files)
+        chain = generator_chain(self.info.generator if self.info else None)
         approximate = any(bool(g.get("approximate_models")) for g in chain)
         if self.level_bins is None:
-            recorded = [b for b in (_bins_in(g) for g in chain) if b is not None]
-            self.level_bins = self._bins_from(recorded[0] if recorded else None)
+            self.level_bins = self._bins_from(
+                recorded_level_bins(self.info.generator if self.info else None)
+            )
         if self.min_iou is None:
             self.min_iou = MIN_IOU_APPROXIMATE if approximate else MIN_IOU
         if approximate:
@@ -209,7 +250,34 @@ class _Checker:
         bar = tqdm(scenes, desc="c2f check", unit="scene", disable=None if show_progress else True)
         for scene in bar:
             self._check_scene(scene)
+        self._note_optional_files()
         return self.report
+
+    def _note_optional_files(self) -> None:
+        """One note per undeclared kind that some or all images lack (declared kinds were
+        required file by file)."""
+        for kind, (name, unit) in _KIND_NAMES.items():
+            if self.declared is not None and kind in self.declared:
+                continue
+            wanted, found = self.wanted[kind], self.found[kind]
+            if not wanted or found == wanted:
+                continue
+            if found == 0:
+                self.report.notes.append(f"no {name} in this dataset")
+            else:
+                self.report.notes.append(
+                    f"{name} for {found} of {wanted} {unit} only (dataset.json does not "
+                    "declare them, so the others are not required)"
+                )
+
+    def _required(self, kind: str) -> bool:
+        return self.declared is not None and kind in self.declared
+
+    def _missing(self, path: Path, kind: str) -> None:
+        """A file of `kind` that is not there: a defect where dataset.json declares the kind."""
+        if self._required(kind):
+            what = "every image" if kind == "depth" else "every object"
+            self.defect(path, f"file not found (dataset.json declares {kind!r} for {what})")
 
     def _bins_from(self, value: Any) -> dict[int, tuple[float, float]]:
         """Level bins {level: (lo, hi)} from recorded data (a {level: [lo, hi]} mapping or a
@@ -217,9 +285,8 @@ class _Checker:
         if value is None:
             return dict(DEFAULT_LEVEL_BINS)
         try:
-            items = value.items() if isinstance(value, dict) else enumerate(value)
-            return {int(k): (float(b[0]), float(b[1])) for k, b in items}
-        except (TypeError, ValueError, IndexError, KeyError):
+            return parse_level_bins(value)
+        except ValueError:
             self.defect(self.root / "dataset.json", f"generator level bins: malformed {value!r}")
             return dict(DEFAULT_LEVEL_BINS)
 
@@ -344,8 +411,10 @@ class _Checker:
             self._check_pose(scene, where, obj, K)
             full = visib = None
             if size is not None:
-                full = self._mask(records.mask_path(scene, im, gt_id), (H, W))
-                visib = self._mask(records.mask_path(scene, im, gt_id, visible=True), (H, W))
+                full = self._mask(records.mask_path(scene, im, gt_id), (H, W), "mask")
+                visib = self._mask(
+                    records.mask_path(scene, im, gt_id, visible=True), (H, W), "mask_visib"
+                )
             if full is not None and visib is not None:
                 outside = int((visib & ~full).sum())
                 if outside:
@@ -381,8 +450,11 @@ class _Checker:
 
     def _check_depth(self, scene: Path, im: int, size: tuple[int, int]) -> None:
         p = records.depth_path(scene, im)
+        self.wanted["depth"] += 1
         if not p.is_file():
+            self._missing(p, "depth")
             return
+        self.found["depth"] += 1
         try:
             depth = records.read_depth(p)
         except RecordError as exc:
@@ -393,9 +465,12 @@ class _Checker:
         elif not np.all(np.isfinite(depth)) or np.any(depth < 0):
             self.defect(p, "expected finite depth >= 0 (0 = no surface)")
 
-    def _mask(self, path: Path, shape: tuple[int, int]) -> np.ndarray | None:
+    def _mask(self, path: Path, shape: tuple[int, int], kind: str) -> np.ndarray | None:
+        self.wanted[kind] += 1
         if not path.is_file():
+            self._missing(path, kind)
             return None
+        self.found[kind] += 1
         try:
             return records.read_mask(path, shape)
         except RecordError as exc:

@@ -24,6 +24,7 @@ import numpy as np
 import posecore
 from posecore import records
 from posecore.imageops import LabelledImage
+from posecore.levels import DEFAULT_LEVEL_BINS
 from posecore.records import C2FInfo, DatasetInfo, FrameRecord
 
 
@@ -217,6 +218,22 @@ def c2f_or_default(obj: records.ObjectRecord, info: DatasetInfo) -> C2FInfo:
     )
 
 
+def source_level_bins(info: DatasetInfo) -> dict[int, tuple[float, float]]:
+    """The occlusion level bins of a dataset as c2f check reads them: the nearest recorded in
+    its generator chain (datasets.check.recorded_level_bins), else DEFAULT_LEVEL_BINS (also
+    for malformed ones, which check reports on the source). A derived dataset records the bins
+    it used (write_header_last), so check reads its levels in the same bins."""
+    from datasets.check import parse_level_bins, recorded_level_bins
+
+    value = recorded_level_bins(info.generator)
+    if value is not None:
+        try:
+            return parse_level_bins(value)
+        except ValueError:
+            pass
+    return dict(DEFAULT_LEVEL_BINS)
+
+
 def is_target(obj: records.ObjectRecord) -> bool:
     """Targets: objects whose role is "target" (or that have no scene_gt_c2f entry)."""
     return obj.c2f is None or obj.c2f.role == "target"
@@ -265,9 +282,21 @@ def copy_models(src: Path, out: Path) -> None:
 
 
 def write_header_last(
-    out: Path, src: Path, info: DatasetInfo, command: str, config: dict[str, Any], seed: int
+    out: Path,
+    src: Path,
+    info: DatasetInfo,
+    command: str,
+    config: dict[str, Any],
+    seed: int,
+    written: tuple[str, ...],
 ) -> None:
-    """dataset.json of the derived dataset: the input's, with this command as generator."""
+    """dataset.json of the derived dataset: the input's, with this command as generator.
+
+    `written`: the per-image file kinds the command writes wherever the source has them; the
+    output declares those the source declared (records.derived_files). generator.level_bins
+    records the bins its levels are in (source_level_bins).
+    """
+    bins = source_level_bins(info)
     derived = DatasetInfo(
         name=f"{info.name}-{command}",
         length_unit=info.length_unit,
@@ -278,7 +307,9 @@ def write_header_last(
             "version": posecore.__version__,
             "config": config,
             "seed": int(seed),
+            "level_bins": {str(k): [float(lo), float(hi)] for k, (lo, hi) in sorted(bins.items())},
             "source": {"path": str(src), "name": info.name, "generator": info.generator},
         },
+        files=records.derived_files(info.files, written),
     )
     records.write_dataset_info(out, derived)

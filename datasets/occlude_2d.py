@@ -35,7 +35,9 @@ occluders recomputed; scene_gt_c2f `occlude` {level, bg_occ_ratio, pasted_ratio,
 bg_in_bin, seed, tries, cutouts (names of the pasted cut-outs)}. Every source image is written
 at every level: the random stream of an image derives from (seed, level, split, scene, image),
 never from the processing order, and an image whose objects cannot reach the bins keeps its
-best try, counted in the summary. Depth is not written (a 2D edit).
+best try, counted in the summary. Depth is not written (a 2D edit): dataset.json declares the
+input's `files` less depth, and records the level bins its levels are in (the input's).
+A one-image dataset without `--occluders` is refused (cut-outs come from other images).
 """
 
 from __future__ import annotations
@@ -74,6 +76,7 @@ from datasets.derive import (
     resolve_splits,
     run_command,
     seed_for,
+    source_level_bins,
     write_header_last,
     write_image_files,
 )
@@ -87,6 +90,7 @@ __all__ = [
     "Cutout",
     "DatasetCutouts",
     "FolderCutouts",
+    "NoCutout",
     "OccludeConfig",
     "OccludeSummary",
     "main",
@@ -144,6 +148,11 @@ class _Exclude:
 
     image: tuple
     categories: frozenset[str]
+
+
+class NoCutout(ValueError):
+    """No usable cut-out is left for an image (all unreadable, too small, or from the image
+    itself): that image's scene fails, the run goes on."""
 
 
 class _LazyCutouts:
@@ -217,7 +226,7 @@ class _LazyCutouts:
                 break
         if allowed is not None:  # the other categories' cut-outs are unusable: any will do
             return self.sample(rng, _Exclude(exclude.image, frozenset()) if exclude else None)
-        raise ValueError(f"{self.description}: no usable occluder cut-out")
+        raise NoCutout(f"{self.description}: no usable occluder cut-out for this image")
 
     def check_usable(self) -> None:
         for i in range(self._n):
@@ -285,6 +294,12 @@ class DatasetCutouts(_LazyCutouts):
         if not self._items:
             raise ValueError(
                 f"{root} has no visible masks to cut occluders from (pass --occluders)"
+            )
+        if len({(split, scene, im_id) for split, scene, im_id, _ in self._items}) < 2:
+            # An image never gets cut-outs of its own objects, so one image is not enough.
+            raise ValueError(
+                f"{root} has visible masks in one image only; cut-outs come from the other "
+                "images (pass --occluders)"
             )
         super().__init__(len(self._items), f"occluders cut from {root}", min_pixels)
 
@@ -699,14 +714,21 @@ class OccludeSummary:
                 f"written): {', '.join(self.failed[:5])}{' ...' if len(self.failed) > 5 else ''}"
             )
         if self.not_measurable:
-            lines.append(f"  {self.not_measurable} target(s) without masks: not occluded")
+            lines.append(
+                f"  {self.not_measurable} target(s) without masks (or none in the image): "
+                "not occluded"
+            )
         for msg in self.failed_scenes[:10]:
             lines.append(f"  scene skipped: {msg}")
         return "\n".join(lines)
 
 
 def _objects_after(
-    src: SourceImage, res: OccludedImage, info: DatasetInfo, level: int
+    src: SourceImage,
+    res: OccludedImage,
+    info: DatasetInfo,
+    level: int,
+    level_bins: dict[int, tuple[float, float]],
 ) -> list[ObjectRecord]:
     img = src.image
     lo, hi = OBJECT_BINS[level]
@@ -729,7 +751,7 @@ def _objects_after(
         if full is not None and vis is not None and vis_old is not None:
             gt_info = gt_info_from_masks(full, vis)
             c.occ_ratio = occ_ratio_of(full, vis)
-            c.level = None if c.occ_ratio is None else level_of(c.occ_ratio, DEFAULT_LEVEL_BINS)
+            c.level = None if c.occ_ratio is None else level_of(c.occ_ratio, level_bins)
             n_full = int(full.sum())
             pasted = int((full & vis_old & res.occluder).sum())
             meta["pasted_ratio"] = pasted / n_full if n_full else None
@@ -759,7 +781,7 @@ def _occlude_scene(
             src = read_image(split, scene, frame)
             seed = seed_for(cfg.seed, "occlude", cfg.level, split, src.scene_id, frame.im_id)
             res = occlude_image(src, info, cuts, cfg, seed)
-            objs = _objects_after(src, res, info, cfg.level)
+            objs = _objects_after(src, res, info, cfg.level, source_level_bins(info))
             image = dataclasses.replace(src.image, rgb=res.rgb, masks_visib=res.masks_visib)
             write_image_files(tmp, frame.im_id, image, src.ext)
             records.write_mask(occluder_mask_path(tmp, frame.im_id), res.occluder)
@@ -819,11 +841,14 @@ def run(
         for scene in tqdm(scenes, desc=desc, unit="scene", disable=not progress):
             try:
                 _occlude_scene(scene, out, split, info, cfg, cuts, summary)
-            except (records.RecordError, OSError) as exc:
+            except (records.RecordError, OSError, NoCutout) as exc:
                 warnings.warn(f"skipping scene {scene}: {exc}", stacklevel=1)
                 summary.failed_scenes.append(f"{scene}: {exc}")
     config = {**cfg.to_dict(), "occluders": str(occluders) if occluders else "dataset"}
-    write_header_last(out, src, info, f"occlude-l{cfg.level}", config, cfg.seed)
+    # mask/ is copied, mask_visib/ recomputed for every object that has one; depth is not
+    # written (a 2D edit: the pasted occluders have none).
+    written = ("rgb", "mask", "mask_visib")
+    write_header_last(out, src, info, f"occlude-l{cfg.level}", config, cfg.seed, written)
     summary.seconds = time.perf_counter() - t0
     return summary
 

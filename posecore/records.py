@@ -8,6 +8,9 @@
         scene_camera.json, scene_gt.json, scene_gt_info.json   (BOP)
         scene_gt_c2f.json                          (ours, per gt, see C2FInfo)
 
+dataset.json's optional `files` (DatasetInfo.files) declares which of rgb, depth, mask and
+mask_visib every image has; without it (older datasets) only the rgb is promised.
+
 In memory everything is in metres (code units); BOP's millimetres exist only in the files.
 Every write is atomic (temporary file in the same folder, then os.replace), and a whole scene
 can be written atomically with `scene_transaction`. Every read validates and raises
@@ -255,9 +258,24 @@ class ModelInfo:
     instance: str
 
 
+#: The per-image files a dataset can declare in dataset.json's `files`, in this order: the
+#: image, its depth EXR, and per object its full (amodal) and its visible mask.
+IMAGE_FILES = ("rgb", "depth", "mask", "mask_visib")
+#: What an image with labels and both masks but no depth has (`files` of such datasets).
+RGB_AND_MASKS = ("rgb", "mask", "mask_visib")
+
+
 @dataclass
 class DatasetInfo:
-    """The content of dataset.json."""
+    """The content of dataset.json.
+
+    files: the per-image files that EVERY image of the dataset has (a subset of IMAGE_FILES,
+    in that order, with "rgb"): "depth" = depth/<im_id>.exr, "mask" / "mask_visib" = one mask
+    per object of the image. A kind not listed may exist for some images or none. None = not
+    declared (a dataset.json written before the field existed, or by a writer that does not
+    say): only the rgb is promised, exactly as for `("rgb",)`. Written to dataset.json only
+    when declared, so older readers see the file they know.
+    """
 
     name: str
     length_unit: str = "m"
@@ -265,6 +283,11 @@ class DatasetInfo:
     models: dict[int, ModelInfo] = field(default_factory=dict)
     generator: dict[str, Any] = field(default_factory=dict)
     schema_version: int = SCHEMA_VERSION
+    files: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.files is not None:
+            self.files = check_files(self.files, "files")
 
     def category_of(self, obj_id: int) -> str:
         try:
@@ -273,8 +296,33 @@ class DatasetInfo:
             raise RecordError(f"dataset.json: models has no obj_id {obj_id}") from None
 
 
+def check_files(files: Any, where: str) -> tuple[str, ...]:
+    """A `files` declaration as a tuple in IMAGE_FILES order; ValueError (naming `where`)
+    unless it is a list of distinct IMAGE_FILES names including "rgb"."""
+    if isinstance(files, str) or not isinstance(files, list | tuple):
+        raise ValueError(f"{where}: expected a list of {list(IMAGE_FILES)}, got {files!r:.60}")
+    unknown = [f for f in files if f not in IMAGE_FILES]
+    if unknown or len(set(files)) != len(files) or "rgb" not in files:
+        raise ValueError(
+            f"{where}: expected distinct names of {list(IMAGE_FILES)} including 'rgb', "
+            f"got {list(files)!r:.80}"
+        )
+    return tuple(f for f in IMAGE_FILES if f in files)
+
+
+def derived_files(
+    source: tuple[str, ...] | None, written: tuple[str, ...]
+) -> tuple[str, ...] | None:
+    """The `files` of a dataset derived from one declaring `source`, by a command that writes
+    the kinds `written` wherever the source has them: their intersection; None (undeclared)
+    when the source declared nothing, since then nothing more than the rgb is known."""
+    if source is None:
+        return None
+    return tuple(f for f in IMAGE_FILES if f in source and f in written)
+
+
 def write_dataset_info(root: str | os.PathLike, info: DatasetInfo) -> None:
-    """Write DATASET/dataset.json atomically."""
+    """Write DATASET/dataset.json atomically (`files` only when declared)."""
     for name, cat in info.categories.items():
         lo, hi = np.asarray(cat.cuboid_lower, float), np.asarray(cat.cuboid_upper, float)
         if lo.shape != (3,) or hi.shape != (3,) or np.any(hi <= lo):
@@ -298,6 +346,8 @@ def write_dataset_info(root: str | os.PathLike, info: DatasetInfo) -> None:
         },
         "generator": info.generator,
     }
+    if info.files is not None:
+        data["files"] = list(check_files(info.files, "files"))
     atomic_write_json(Path(root) / "dataset.json", data)
 
 
@@ -363,6 +413,12 @@ def read_dataset_info(root: str | os.PathLike) -> DatasetInfo:
         if cat not in cats:
             raise RecordError(f"{mw}.category: {cat!r} is not in categories {sorted(cats)}")
         models[obj_id] = ModelInfo(cat, str(m.get("instance", "")))
+    files = None
+    if data.get("files") is not None:  # absent (datasets written before the field): undeclared
+        try:
+            files = check_files(data["files"], f"{w}.files")
+        except ValueError as exc:
+            raise RecordError(str(exc)) from None
     return DatasetInfo(
         name=_field(data, "name", w, str),
         length_unit=_field(data, "length_unit", w, str),
@@ -370,6 +426,7 @@ def read_dataset_info(root: str | os.PathLike) -> DatasetInfo:
         models=models,
         generator=data.get("generator", {}),
         schema_version=version,
+        files=files,
     )
 
 

@@ -119,7 +119,10 @@ def write_header(out: Path, cfg: SynthConfig, pool: ModelPool, base_seed: int, s
         "base_seed": int(base_seed),
         "splits": {split: {"occlusion": occlusion}},
     }
-    records.write_dataset_info(out, DatasetInfo(cfg.name, "m", categories, models, generator))
+    # Every scene's transaction holds the rgb, the depth EXR and both masks of every object
+    # (synth.blender.worker), so c2f check reports a missing one as a defect.
+    info = DatasetInfo(cfg.name, "m", categories, models, generator, files=records.IMAGE_FILES)
+    records.write_dataset_info(out, info)
 
 
 # ------------------------------------------------------------------------- worker process

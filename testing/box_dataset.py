@@ -1,7 +1,10 @@
-"""Tiny box datasets for the `c2f augment` / `c2f occlude` tests, written with posecore.records.
+"""Tiny box datasets for the `c2f augment` / `c2f occlude` / `c2f check` tests, written with
+posecore.records.
 
 Masks are rendered with the project's rasterizer: a box (the category
-cuboid) at known poses; full masks from each box alone, visible masks by z-buffer.
+cuboid) at known poses; full masks from each box alone, visible masks by z-buffer, depth (on
+request) from the same z-buffer. dataset.json declares the files written (`files`), so a valid
+box dataset passes `c2f check` and a missing mask or depth file is a defect.
 """
 
 from __future__ import annotations
@@ -30,6 +33,9 @@ LOWER = np.array([-0.5, -0.3, -0.25])
 UPPER = np.array([0.5, 0.3, 0.25])
 WIDTH, HEIGHT = 192, 144
 FOCAL = 4800.0
+#: The crowd scene's wide-angle camera (about 51 degrees across): objects off the image centre
+#: are seen along oblique rays, where approximate image-space labels show their errors.
+WIDE_FOCAL = 200.0
 MESH = cuboid.make_cuboid(LOWER, UPPER, n_vertices=60)
 _FACES = torch.as_tensor(MESH.faces)
 
@@ -74,11 +80,20 @@ def make_box_dataset(
     distance: float = 40.0,
     two_object_image: bool = True,
     seed: int = 0,
+    crowd: int = 0,
+    with_depth: bool = False,
 ) -> Path:
-    """Write a dataset: split "train", scene 0 with `n_images` one-box images, and (optional)
-    scene 1 with one image of two boxes, the nearer one partly hiding the other."""
+    """Write a dataset: split "train", scene 0 with `n_images` one-box images, (optional)
+    scene 1 with one image of two boxes, the nearer one partly hiding the other, and (with
+    `crowd` > 0) the next scene with one wide-angle image (focal WIDE_FOCAL) of `crowd` boxes
+    spread around the image centre at distances 5, 6.2, 7.4, ... (some partly hidden).
+
+    Every image has rgb/, mask/ and mask_visib/ files for every box, and depth/ with
+    `with_depth`; dataset.json declares them. Returns `root`.
+    """
     rng = np.random.default_rng(seed)
     K = camera_K()
+    files = records.IMAGE_FILES if with_depth else records.RGB_AND_MASKS
     records.write_dataset_info(
         root,
         DatasetInfo(
@@ -86,12 +101,13 @@ def make_box_dataset(
             categories={"box": CategoryInfo(LOWER.tolist(), UPPER.tolist())},
             models={1: ModelInfo("box", "box_0")},
             generator={"name": "test fixture"},
+            files=files,
         ),
     )
     records.write_model(root, 1, MESH.vertices, MESH.faces)
     records.write_models_info(root, {1: records.model_info_from_vertices(MESH.vertices)})
 
-    def pose(px: float, py: float, d: float) -> np.ndarray:
+    def pose(px: float, py: float, d: float, K: np.ndarray = K) -> np.ndarray:
         vp = pascal3d.Viewpoint(
             azimuth=rng.uniform(0, 2 * math.pi),
             elevation=rng.uniform(-0.2, 0.6),
@@ -99,29 +115,47 @@ def make_box_dataset(
             distance=d,
             px=px,
             py=py,
-            focal=FOCAL,
+            focal=float(K[0, 0]),
         )
         return pascal3d.to_cam_from_obj(vp, K)
 
     centre = (WIDTH / 2, HEIGHT / 2)
+    # Per scene, per image: (K, poses).
     scenes = [
         [
-            [pose(centre[0] + rng.uniform(-12, 12), centre[1] + rng.uniform(-8, 8), distance)]
+            (
+                K,
+                [pose(centre[0] + rng.uniform(-12, 12), centre[1] + rng.uniform(-8, 8), distance)],
+            )
             for _ in range(n_images)
         ]
     ]
     if two_object_image:
         near = pose(centre[0] - 18, centre[1], distance)
         far = pose(centre[0] + 18, centre[1] + 6, 1.2 * distance)
-        scenes.append([[near, far]])
+        scenes.append([(K, [near, far])])
+    if crowd > 0:
+        wide = camera_K(focal=WIDE_FOCAL)
+        phase = rng.uniform(0, 2 * math.pi)
+        poses = []
+        for i in range(crowd):
+            a = phase + 2 * math.pi * i / crowd
+            r = 0.0 if i == 0 else 1.0  # the first at the centre, the others around it
+            px, py = centre[0] + r * 55 * math.cos(a), centre[1] + r * 38 * math.sin(a)
+            poses.append(pose(px, py, 5.0 + 1.2 * i, wide))
+        scenes.append([(wide, poses)])
     for scene_id, images in enumerate(scenes):
         sdir = records.scene_dir(root, "train", scene_id)
         frames = []
-        for im_id, poses in enumerate(images):
+        for im_id, (K, poses) in enumerate(images):
             rgb = _background(rng, HEIGHT, WIDTH)
             renders = [render_box(T, K, HEIGHT, WIDTH) for T in poses]
             depth = np.stack([np.where(m, z, np.inf) for m, z in renders])
             front = np.argmin(depth, axis=0)
+            if with_depth:
+                nearest = depth.min(axis=0)
+                z = np.where(np.isfinite(nearest), nearest, 0.0)
+                records.write_depth(records.depth_path(sdir, im_id), z)
             objs = []
             for gt_id, (T, (full, _)) in enumerate(zip(poses, renders, strict=True)):
                 vis = full & (front == gt_id)

@@ -8,7 +8,7 @@ import pytest
 from datasets import augment
 from datasets.derive import read_image
 from posecore import records
-from posecore.imageops import scale_augment
+from posecore.imageops import mask_fidelity, scale_augment
 from posecore.textures import TextureSource
 from testing import box_dataset as fx
 
@@ -53,30 +53,37 @@ def test_copies_labels_project_onto_masks(source, augmented):
     assert info.generator["source"]["name"] == "boxes"
     assert records.model_path(augmented, 1).is_file()
     assert (augmented / "models" / "models_info.json").is_file()
+    assert info.files == records.RGB_AND_MASKS  # the source's, less depth (none there)
     bins = np.linspace(*RANGE, SCALES + 1) * fx.FOCAL / 3000.0
     for (scene_id, _), (scene, fr) in out.items():
         rgb = records.read_rgb(records.find_rgb(scene, fr.im_id))
         assert rgb.shape == (fx.HEIGHT, fx.WIDTH, 3)
         _, src_fr = src[(scene_id, fr.objects[0].c2f.extra["augment"]["src_im_id"])]
-        np.testing.assert_array_equal(fr.camera.K, src_fr.camera.K)
+        K0, K1 = src_fr.camera.K, fr.camera.K
+        meta0 = fr.objects[0].c2f.extra["augment"]
+        # The copy's camera is the source's zoomed by 1/s; the poses are the source's.
+        np.testing.assert_allclose(K1[[0, 1], [0, 1]], K0[[0, 1], [0, 1]] / meta0["s"])
         for j, o in enumerate(fr.objects):
             meta = o.c2f.extra["augment"]
             assert meta["src_scene_id"] == scene_id and meta["src_gt_id"] == j
+            assert "label_dropped" not in meta  # the boxes are large and compact
             T0 = src_fr.objects[j].cam_from_obj
-            d0, d1 = np.linalg.norm(T0[:3, 3]), np.linalg.norm(o.cam_from_obj[:3, 3])
-            assert math.isclose(d1, d0 * meta["s"], rel_tol=1e-12)
+            np.testing.assert_array_equal(o.cam_from_obj, T0)
+            d0 = np.linalg.norm(T0[:3, 3])
             full = records.read_mask(records.mask_path(scene, fr.im_id, j), rgb.shape[:2])
             vis = records.read_mask(records.mask_path(scene, fr.im_id, j, True), rgb.shape[:2])
             assert (vis <= full).all()
-            rendered, _ = fx.render_box(o.cam_from_obj, fr.camera.K, *rgb.shape[:2])
+            rendered, _ = fx.render_box(o.cam_from_obj, K1, *rgb.shape[:2])
             assert fx.iou(rendered, full) >= 0.98, (scene_id, fr.im_id, j, meta["s"])
             assert o.info.px_count_all == full.sum() and o.info.px_count_visib == vis.sum()
-            assert math.isclose(o.c2f.viewpoint.distance, d1, rel_tol=1e-12)
+            assert math.isclose(o.c2f.viewpoint.distance, d0, rel_tol=1e-12)
+            assert math.isclose(o.c2f.viewpoint.focal, K1[0, 0], rel_tol=1e-12)
             if j == meta["target_gt_id"]:
                 k = meta["bin"]
                 assert bins[k] <= meta["distance"] < bins[k + 1]
-                assert math.isclose(d1, meta["distance"], rel_tol=1e-12)
-                uv = fr.camera.K @ o.cam_from_obj[:3, 3]
+                # At the drawn distance under the source's focal: d f0 / f1 = d s.
+                assert math.isclose(d0 * K0[0, 0] / K1[0, 0], meta["distance"], rel_tol=1e-12)
+                uv = K1 @ o.cam_from_obj[:3, 3]
                 np.testing.assert_allclose(
                     uv[:2] / uv[2], [(fx.WIDTH - 1) / 2, (fx.HEIGHT - 1) / 2], atol=1e-9
                 )
@@ -95,8 +102,9 @@ def test_a_copy_regenerates_alone_from_its_seed(source, augmented):
     tex = TextureSource.builtin().sample(
         np.random.default_rng([meta["seed"], meta["bin"]]), fx.HEIGHT, fx.WIDTH
     )
-    again = scale_augment(src_img, meta["target_gt_id"], meta["distance"], tex)
+    again = scale_augment(src_img, meta["target_gt_id"], meta["distance"], tex, exact=True)
     np.testing.assert_array_equal(again.rgb, records.read_rgb(records.find_rgb(scene, 4)))
+    np.testing.assert_allclose(again.K, fr.camera.K, rtol=1e-12)
 
 
 def test_same_seed_same_output(source, augmented, tmp_path):
@@ -133,7 +141,8 @@ def test_size_range_and_texture_folder(source, tmp_path):
             assert meta["center"] is False
             if j != meta["target_gt_id"]:
                 continue
-            size = fx.FOCAL * diameter / (np.linalg.norm(o.cam_from_obj[:3, 3]) * fx.WIDTH)
+            focal = fr.camera.K[0, 0]  # the copy's: apparent sizes are exact under it
+            size = focal * diameter / (np.linalg.norm(o.cam_from_obj[:3, 3]) * fx.WIDTH)
             assert 0.3 - 1e-9 <= size <= 0.9 + 1e-9
             full = records.read_mask(records.mask_path(scene, fr.im_id, j))
             assert fx.iou(fx.render_box(o.cam_from_obj, fr.camera.K, *full.shape)[0], full) >= 0.98
@@ -167,3 +176,28 @@ def test_bad_input_is_refused_before_writing(source, tmp_path, capsys):
     assert "--out" in capsys.readouterr().err
     assert augment.main(["--in", str(source), "--out", str(source / "train" / "x")]) == 2
     assert augment.main(["--help"]) == 0
+
+
+def test_labels_too_coarse_to_keep_are_dropped_consistently(tmp_path, capsys):
+    """Strong enlargement of a wide-angle crowd of boxes (s down to about 0.08): objects whose
+    resampled mask is too coarse for their label (slivers at the border, small boxes) become
+    unlabelled in that copy, masks and figures kept; copies whose target would lose its label
+    are not made; both are counted in the summary."""
+    src = fx.make_box_dataset(tmp_path / "src", n_images=1, two_object_image=False, crowd=5)
+    out = tmp_path / "out"
+    args = ["--in", str(src), "--out", str(out), "--scales", "4", "--range", "6,60", "--quiet"]
+    assert augment.main(args) == 0
+    text = capsys.readouterr().out
+    dropped = 0
+    for scene, fr in _frames(out).values():
+        for j, o in enumerate(fr.objects):
+            meta = o.c2f.extra["augment"]
+            full = records.read_mask(records.mask_path(scene, fr.im_id, j))
+            assert o.info.px_count_all == full.sum()  # figures still from the masks
+            if o.cam_from_obj is None:
+                dropped += 1
+                assert j != meta["target_gt_id"] and meta["label_dropped"] is True
+                assert o.c2f.viewpoint is None
+                assert mask_fidelity(full, meta["s"]) < augment.MIN_MASK_FIDELITY
+    assert dropped > 0 and f"{dropped} label(s) of other objects dropped in copies" in text
+    assert "copies not made: the target's full mask too coarse after resampling" in text

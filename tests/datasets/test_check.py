@@ -172,3 +172,39 @@ def test_cli_exit_codes_bad_input_2_defects_1(imported, tmp_path, capsys):
     root = _copy(imported["bop"], tmp_path)
     (root / "dataset.json").unlink()
     assert "dataset.json: file not found" in _report(root, capsys)
+
+
+def test_undeclared_masks_are_optional_and_noted_once(imported, tmp_path, capsys):
+    """dataset.json without `files` (as every importer still writes it): a missing mask is no
+    defect, and a dataset without any says so once in the summary, not per file."""
+    assert records.read_dataset_info(imported["pascal3d"]).files is None
+    assert main([str(imported["pascal3d"])]) == 0
+    out = capsys.readouterr().out
+    assert out.count("no amodal masks in this dataset") == 1
+    assert "no visible masks in this dataset" in out and "no depth in this dataset" in out
+    root = _copy(imported["occluded"], tmp_path)
+    records.mask_path(records.scene_dir(root, "val", 0), 0, 0).unlink()
+    assert main([str(root)]) == 0
+    out = capsys.readouterr().out
+    assert "amodal masks for 3 of 4 object(s) only" in out
+    assert "visible masks" not in out  # all there
+
+
+def test_declared_files_are_required(imported, tmp_path, capsys):
+    root = _copy(imported["occluded"], tmp_path)
+    info = records.read_dataset_info(root)
+    info.files = records.RGB_AND_MASKS
+    records.write_dataset_info(root, info)
+    assert main([str(root)]) == 0
+    assert "amodal masks" not in capsys.readouterr().out
+    records.mask_path(records.scene_dir(root, "val", 0), 0, 0).unlink()
+    records.mask_path(records.scene_dir(root, "val", 1), 0, 0, visible=True).unlink()
+    out = _report(root, capsys)
+    assert (
+        "val/000000/mask/000000_000000.png: file not found (dataset.json declares 'mask' for "
+        "every object)" in out
+    )
+    assert "val/000001/mask_visib/000000_000000.png: file not found" in out
+    assert "amodal masks for" not in out  # declared kinds are reported per file, not noted
+    _edit_json(root / "dataset.json", lambda d: d.update(files=["rgb", "normals"]))
+    assert "dataset.json: .files: expected distinct names of" in _report(root, capsys)

@@ -134,6 +134,18 @@ def test_bad_input_is_refused_before_writing(source, tmp_path, capsys):
         capsys.readouterr().err == "c2f occlude: error: --tries: expected an integer >= 1, got 0\n"
     )
     assert not out.exists()
+    # One image: no other image to cut occluders from (was a traceback mid-run).
+    one = fx.make_box_dataset(tmp_path / "one", n_images=1, two_object_image=False)
+    assert occlude.main(["--in", str(one), "--out", str(out), "--level", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("c2f occlude: error: --occluders: ") and "one image only" in err
+    assert err.count("\n") == 1 and not out.exists()
+
+
+def test_output_declares_its_files(source, levels):
+    root, _ = levels[2]
+    assert records.read_dataset_info(source).files == records.RGB_AND_MASKS
+    assert records.read_dataset_info(root).files == records.RGB_AND_MASKS
 
 
 def test_main_prints_a_summary(source, tmp_path, capsys):

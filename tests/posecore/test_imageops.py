@@ -11,6 +11,7 @@ from posecore.imageops import (
     crop,
     hflip,
     hflip_vertex_labels,
+    mask_fidelity,
     origin_pixel,
     pad,
     random_translate,
@@ -282,3 +283,77 @@ def test_unlabelled_objects_stay_unlabelled():
     out = scale_about(img, 2.0, (10.0, 10.0), np.zeros((H, W, 3), np.uint8))
     assert out.cam_from_obj[0] is None
     assert math.isclose(np.linalg.norm(out.cam_from_obj[1][:3, 3]), 18.0, rel_tol=1e-12)
+
+
+# --------------------------------------------------------------------------- zoom (exact)
+
+WIDE_F = 200.0
+K_WIDE = np.array([[WIDE_F, 0.0, W / 2 - 0.3], [0.0, WIDE_F, H / 2 + 0.2], [0.0, 0.0, 1.0]])
+
+
+def wide_scene():
+    """Four boxes 5-8.6 m away under a wide-angle K (about 51 degrees across), one near the
+    centre and three off it: where K-keeping labels of off-target objects fail."""
+    spots = [(W / 2 + 3, H / 2 - 2, 5.0), (40.0, 40.0, 6.2), (150.0, 50.0, 7.4), (60, 110, 8.6)]
+    poses = [
+        pascal3d.to_cam_from_obj(pascal3d.Viewpoint(0.3 + i, 0.2, 0.1, d, u, v, WIDE_F), K_WIDE)
+        for i, (u, v, d) in enumerate(spots)
+    ]
+    renders = [render(T, K_WIDE) for T in poses]
+    depth = np.stack([np.where(m, z, np.inf) for m, z in renders])
+    front = np.argmin(depth, axis=0)
+    full = [m for m, _ in renders]
+    vis = [m & (front == i) for i, m in enumerate(full)]
+    rgb = np.random.default_rng(1).integers(0, 256, (H, W, 3), dtype=np.uint8)
+    return LabelledImage(rgb, K_WIDE, poses, full, vis)
+
+
+@pytest.mark.parametrize("s", [0.4, 0.6, 1.3])
+def test_zoom_keeps_every_label_exact(s):
+    img = wide_scene()
+    tex = np.zeros((H, W, 3), np.uint8)
+    src = origin_pixel(img.cam_from_obj[0], img.K)
+    dst = np.array([(W - 1) / 2, (H - 1) / 2])
+    out = scale_augment(img, 0, s * np.linalg.norm(img.cam_from_obj[0][:3, 3]), tex, exact=True)
+    # The same pixels as the K-keeping op; the camera zoomed, the poses kept.
+    approx = scale_translate(img, s, src, dst, tex)
+    np.testing.assert_array_equal(out.rgb, approx.rgb)
+    for m, n in zip(out.masks, approx.masks, strict=True):
+        np.testing.assert_array_equal(m, n)
+    np.testing.assert_allclose(out.K[[0, 1], [0, 1]], img.K[[0, 1], [0, 1]] / s)
+    for T0, T1 in zip(img.cam_from_obj, out.cam_from_obj, strict=True):
+        np.testing.assert_array_equal(T0, T1)
+    for i, T in enumerate(img.cam_from_obj):
+        # Every point of every object lands where the pixel map sends it.
+        p = points_cam(T)
+        uv0 = (p @ img.K.T)[:, :2] / p[:, 2:]
+        uv1 = (p @ out.K.T)[:, :2] / p[:, 2:]
+        np.testing.assert_allclose(uv1, dst + (uv0 - src) / s, atol=1e-9)
+        proj, _ = render(T, out.K)
+        if not out.masks[i].any():  # zoomed out of the canvas, with its label
+            assert not proj.any()
+            continue
+        assert iou(proj, out.masks[i]) >= 0.9, (i, iou(proj, out.masks[i]))
+        moved = iou(render(approx.cam_from_obj[i], approx.K)[0], approx.masks[i])
+        if s == 0.4 and i == 2:  # K kept, poses moved: an off-centre object misses its pixels
+            assert moved < 0.5
+
+
+def test_mask_fidelity():
+    box = np.zeros((100, 100), bool)
+    box[20:80, 10:90] = True
+    assert mask_fidelity(np.zeros((5, 5), bool), 0.1) == 1.0
+    # Large and compact: fine at any moderate scale; worse the more the copy enlarges.
+    assert mask_fidelity(box, 2.0) > mask_fidelity(box, 1.0) > mask_fidelity(box, 0.5) > 0.9
+    # Thin or small: mostly boundary.
+    leg = np.zeros((100, 100), bool)
+    leg[10:90, 50:52] = True
+    assert mask_fidelity(leg, 1.0) < 0.7 and mask_fidelity(leg, 0.2) == 0.0
+    small = np.zeros((100, 100), bool)
+    small[40:46, 40:52] = True
+    assert mask_fidelity(small, 1.0) < 0.9 < mask_fidelity(small, 4.0)
+    # The image border cuts a mask exactly: no boundary there.
+    full = np.ones((30, 30), bool)
+    assert mask_fidelity(full, 0.05) == 1.0
+    with pytest.raises(ValueError, match="s"):
+        mask_fidelity(box, 0.0)

@@ -1,3 +1,4 @@
+import dataclasses
 import json
 
 import numpy as np
@@ -82,6 +83,39 @@ def test_dataset_info_round_trip(tmp_path):
     records.write_dataset_info(tmp_path, info)
     assert records.read_dataset_info(tmp_path) == info
     assert records.read_dataset_info(tmp_path).category_of(2) == "car"
+    assert "files" not in json.loads((tmp_path / "dataset.json").read_text())  # undeclared
+    info = dataclasses.replace(info, files=("mask_visib", "rgb"))  # IMAGE_FILES order out
+    assert info.files == ("rgb", "mask_visib")
+    records.write_dataset_info(tmp_path, info)
+    assert json.loads((tmp_path / "dataset.json").read_text())["files"] == ["rgb", "mask_visib"]
+    assert records.read_dataset_info(tmp_path) == info
+
+
+def test_dataset_info_files_declaration(tmp_path):
+    """`files`: optional (older dataset.json files read as undeclared), validated when given."""
+    data = {
+        "schema_version": 1,
+        "name": "old",
+        "length_unit": "m",
+        "categories": {"car": {"cuboid_lower": [-1, -1, -1], "cuboid_upper": [1, 1, 1]}},
+        "models": {"1": {"category": "car", "instance": "a"}},
+        "generator": {"name": "written before files existed"},
+    }
+    (tmp_path / "dataset.json").write_text(json.dumps(data))
+    assert records.read_dataset_info(tmp_path).files is None
+    for bad in (["rgb", "normals"], ["mask"], ["rgb", "rgb"], "rgb"):
+        (tmp_path / "dataset.json").write_text(json.dumps({**data, "files": bad}))
+        with pytest.raises(RecordError, match=r"dataset.json.files: expected"):
+            records.read_dataset_info(tmp_path)
+    with pytest.raises(ValueError, match="files: expected"):
+        DatasetInfo(name="x", files=("depth",))
+    assert records.derived_files(None, records.IMAGE_FILES) is None
+    assert records.derived_files(records.IMAGE_FILES, records.RGB_AND_MASKS) == (
+        "rgb",
+        "mask",
+        "mask_visib",
+    )
+    assert records.derived_files(("rgb", "depth"), records.RGB_AND_MASKS) == ("rgb",)
 
 
 def test_images_masks_depth_round_trip(tmp_path, rng):
