@@ -207,7 +207,10 @@ def import_occluded_pascal3d(
         "bg_levels": sorted(bg_levels) if bg_levels else None,
     }
     name = "occluded-pascal3d"
-    release = Release(name, name, "pascal3d", p3d, p3d / "CAD", PASCAL3D_VIEWPORT)
+    # Every object gets its mask and visible mask from the occlusion annotation.
+    release = Release(
+        name, name, "pascal3d", p3d, p3d / "CAD", PASCAL3D_VIEWPORT, files=records.RGB_AND_MASKS
+    )
     write = partial(_write_scenes, items, root)
     return import_records(release, out, split, cats, config, overwrite, "annotations/*.npz", write)
 

@@ -376,6 +376,7 @@ def write_models_and_info(
     name: str,
     length_unit: str,
     generator: dict[str, Any],
+    files: tuple[str, ...] = ("rgb",),
     with_models: bool = True,
 ) -> None:
     """models/obj_*.ply (BOP mm: one CAD unit = 1000), models_info.json and dataset.json with
@@ -404,6 +405,7 @@ def write_models_and_info(
             categories=cats,
             models=dict(sorted(mdl.items())),
             generator=generator,
+            files=files,
         ),
     )
 
@@ -641,6 +643,8 @@ class Release:
         cad_dir: the folder of its category folders of NN.off models.
         default_viewport: the release toolbox's viewport, for records without one.
         quiet_empty: images holding none of the chosen categories are passed over silently.
+        files: the per-image files every imported image has (dataset.json `files`, checked by
+            `c2f check`): rgb only for PASCAL3D+ and ObjectNet3D (they ship no masks).
     """
 
     importer: str
@@ -650,6 +654,7 @@ class Release:
     cad_dir: Path
     default_viewport: float
     quiet_empty: bool = False
+    files: tuple[str, ...] = ("rgb",)
 
     @property
     def length_unit(self) -> str:
@@ -690,7 +695,7 @@ def import_records(
         "approximate_models": True,
         "splits": stage.splits,
     }
-    info = (table, release.name, release.length_unit, generator)
+    info = (table, release.name, release.length_unit, generator, release.files)
     with stage.writing(summary) as folder:
         write_models_and_info(folder, *info)
         ctx = Context(
