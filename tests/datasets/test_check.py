@@ -175,14 +175,19 @@ def test_cli_exit_codes_bad_input_2_defects_1(imported, tmp_path, capsys):
 
 
 def test_undeclared_masks_are_optional_and_noted_once(imported, tmp_path, capsys):
-    """dataset.json without `files` (as every importer still writes it): a missing mask is no
-    defect, and a dataset without any says so once in the summary, not per file."""
-    assert records.read_dataset_info(imported["pascal3d"]).files is None
+    """Files dataset.json does not declare (PASCAL3D+ declares rgb only; an older dataset.json
+    declares nothing): a missing mask is no defect, and a dataset without any says so once in
+    the summary, not per file."""
+    assert records.read_dataset_info(imported["pascal3d"]).files == ("rgb",)
     assert main([str(imported["pascal3d"])]) == 0
     out = capsys.readouterr().out
     assert out.count("no amodal masks in this dataset") == 1
     assert "no visible masks in this dataset" in out and "no depth in this dataset" in out
     root = _copy(imported["occluded"], tmp_path)
+    info = records.read_dataset_info(root)
+    assert info.files == records.RGB_AND_MASKS  # declared by the importer
+    info.files = None  # as an older dataset.json: nothing declared
+    records.write_dataset_info(root, info)
     records.mask_path(records.scene_dir(root, "val", 0), 0, 0).unlink()
     assert main([str(root)]) == 0
     out = capsys.readouterr().out
