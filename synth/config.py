@@ -71,10 +71,26 @@ class SynthConfig:
     )
     targets_per_scene: tuple[int, int] = option((1, 3), "target objects per scene: [min, max]")
     fov_deg: tuple[float, float] = option(
-        (40.0, 60.0), "horizontal field of view range, degrees (fx = W / 2 / tan(fov / 2))"
+        (40.0, 60.0),
+        "horizontal field of view range, degrees (fx = W / 2 / tan(fov / 2)); a wide range such "
+        "as [25, 75] varies the focal length (values in [1, 170))",
     )
     elevation_deg: tuple[float, float] = option(
-        (5.0, 45.0), "camera elevation above the ground plane, degrees"
+        (5.0, 45.0),
+        "camera elevation above the targets' horizon, degrees; the template's lower bound "
+        "applies to a non-negative minimum, a negative one goes below the horizon (a camera "
+        "looking up at the targets, kept at least 0.1 m above the ground: far cameras cannot "
+        "go far below)",
+    )
+    roll_deg: tuple[float, float] = option(
+        (0.0, 0.0),
+        "in-plane camera roll about the optical axis, degrees: [min, max] of its magnitude, "
+        "the sign drawn at random ([0, 0]: upright cameras); labels and theta stay exact",
+    )
+    principal_offset: float = option(
+        0.0,
+        "principal point offset: cx and cy drawn within +- this share of the image width and "
+        "height from the centre (0: centred; K keeps square pixels and no skew)",
     )
     apparent_size: tuple[float, float] = option(
         (0.25, 0.5), "apparent size of each target: bounding-sphere diameter / image width"
@@ -85,8 +101,60 @@ class SynthConfig:
     textures: str | None = option(
         None, "texture folder (DTD layout images/<class>/*.jpg, or any folder); null: built-in"
     )
+    body_color: Literal["scene", "palette", "any"] = option(
+        "scene",
+        "colour of a target's body (its paint parts, or its first part; occluders keep the slot "
+        "materials): scene (the scene's random slot material, as before: a plain colour, image "
+        "texture or noise of any hue), palette (the family's paint colours, "
+        "synth/shapes/palette.py), any (uniform hue, saturation in [0, 1], value in [0.05, 1])",
+    )
+    body_texture_p: float | None = option(
+        None,
+        "probability that a target body is an image texture from `textures` (DTD folder or "
+        "built-in) instead of a plain colour; null: the slot material's own mix (as before)",
+    )
+    part_colors_p: float = option(
+        1.0,
+        "probability that a target's glass, tyres, lamps and trim keep their own materials; "
+        "otherwise every part takes the body material (1: always, as before)",
+    )
+    body_roughness: tuple[float, float] | None = option(
+        None, "target body roughness range [min, max]; null: the slot's, capped at 0.5 (as before)"
+    )
+    body_metallic: tuple[float, float] | None = option(
+        None, "target body metalness range [min, max]; null: the slot's (as before)"
+    )
+    car_variants: list[str] = option(
+        ["sedan", "hatchback", "coupe", "suv", "pickup"],
+        "sub-types of the built-in cars, one drawn uniformly per pool instance: sedan, "
+        "hatchback, coupe, suv, pickup, van, sports (the default five, in any order, keep the "
+        "shapes' own draw: pools as before)",
+    )
     lights: tuple[int, int] = option((1, 3), "random point/area lights added: [min, max]")
+    light_kelvin: tuple[float, float] | None = option(
+        None,
+        "colour temperature range of the lights, kelvin (blackbody colour); null: warm whites "
+        "as before",
+    )
+    light_strength: tuple[float, float] = option(
+        (1.0, 1.0), "factor range on each light's power ([1, 1]: as before)"
+    )
     world_strength: tuple[float, float] = option((0.4, 1.5), "world (HDRI) strength range")
+    hdris: str | None = option(
+        None, "folder of .exr/.hdr HDRIs drawn from besides bpy's 8 bundled ones; null: those 8"
+    )
+    backdrops: str | None = option(
+        None,
+        "photos behind the scene (a camera-facing plane behind the objects, seen by camera rays "
+        "only; background in the labels): builtin (scikit-image's photos) or a folder of "
+        ".jpg/.png; null: none",
+    )
+    backdrop_subset: Literal["all", "train", "test"] = option(
+        "all",
+        "which backdrops: all, or one of two disjoint halves (built-in: fixed lists in "
+        "synth.sampler.BUILTIN_BACKDROPS; a folder: by a hash of each file name)",
+    )
+    backdrop_p: float = option(1.0, "probability that a scene shows a backdrop (with backdrops)")
     occlusion: OcclusionConfig = option(OcclusionConfig(), "occlusion control of targets")
     restart_every: int = option(
         20, "scenes rendered by one worker process before it is replaced (flat memory)"
@@ -160,8 +228,59 @@ def validate(cfg: SynthConfig) -> None:
     if cfg.elevation_deg[1] > 89:
         raise ConfigError(f"elevation_deg: expected values <= 89, got {list(cfg.elevation_deg)}")
     pair("apparent_size", cfg.apparent_size, lo=0.01)
+    pair("roll_deg", cfg.roll_deg, lo=0.0)
+    if cfg.roll_deg[1] > 180:
+        raise ConfigError(f"roll_deg: expected magnitudes <= 180, got {list(cfg.roll_deg)}")
+    if not 0.0 <= cfg.principal_offset <= 0.25:
+        raise ConfigError(
+            f"principal_offset: expected a share in [0, 0.25], got {cfg.principal_offset}"
+        )
+    for name in ("body_texture_p", "part_colors_p", "backdrop_p"):
+        value = getattr(cfg, name)
+        if value is not None and not 0.0 <= value <= 1.0:
+            raise ConfigError(f"{name}: expected a probability in [0, 1], got {value}")
+    for name in ("body_roughness", "body_metallic"):
+        value = getattr(cfg, name)
+        if value is not None:
+            pair(name, value, lo=0.0)
+            if value[1] > 1:
+                raise ConfigError(f"{name}: expected values in [0, 1], got {list(value)}")
+    from synth.shapes.car import CAR_VARIANTS
+
+    unknown = [v for v in cfg.car_variants if v not in CAR_VARIANTS]
+    if unknown or not cfg.car_variants:
+        raise ConfigError(
+            f"car_variants: expected one or more of {list(CAR_VARIANTS)}, "
+            f"got {list(cfg.car_variants)}"
+        )
     pair("lights", cfg.lights, lo=0, integer=True)
+    if cfg.light_kelvin is not None:
+        pair("light_kelvin", cfg.light_kelvin, lo=1000.0)
+        if cfg.light_kelvin[1] > 40000:
+            raise ConfigError(
+                f"light_kelvin: expected values in [1000, 40000], got {list(cfg.light_kelvin)}"
+            )
+    pair("light_strength", cfg.light_strength, lo=0.0)
     pair("world_strength", cfg.world_strength, lo=0.0)
+    if cfg.hdris is not None:
+        from synth.sampler import user_hdris
+
+        if not Path(cfg.hdris).is_dir():
+            raise ConfigError(f"hdris: folder not found: {cfg.hdris}")
+        if not user_hdris(cfg.hdris):
+            raise ConfigError(f"hdris: no .exr or .hdr file in {cfg.hdris}")
+    if cfg.backdrops is not None and cfg.backdrops != "builtin":
+        from synth.sampler import backdrop_images
+
+        if not Path(cfg.backdrops).is_dir():
+            raise ConfigError(
+                f"backdrops: expected builtin or a folder, not found: {cfg.backdrops}"
+            )
+        if not backdrop_images(cfg.backdrops, cfg.backdrop_subset):
+            raise ConfigError(
+                f"backdrops: no .jpg, .jpeg or .png image in {cfg.backdrops} "
+                f"(backdrop_subset {cfg.backdrop_subset})"
+            )
     if cfg.restart_every < 1:
         raise ConfigError(f"restart_every: expected >= 1, got {cfg.restart_every}")
     if not 0 <= cfg.truncation_margin <= 2:
@@ -194,3 +313,13 @@ def validate(cfg: SynthConfig) -> None:
 def to_plain(cfg: SynthConfig) -> dict[str, Any]:
     """The config as plain JSON/YAML data (tuples -> lists, int keys -> str)."""
     return _to_plain(cfg)
+
+
+def recorded_config(plain: dict[str, Any]) -> dict[str, Any] | None:
+    """A config recorded in a dataset.json, as `to_plain` would write it today: keys added
+    since (e.g. the domain randomisation) take their defaults, which give the scenes of
+    before. None when it no longer loads (a key since removed, a value now refused)."""
+    try:
+        return to_plain(from_plain(SynthConfig, plain, "dataset.json generator.config"))
+    except ConfigError:
+        return None

@@ -35,7 +35,7 @@ from pathlib import Path
 from posecore import records
 from posecore.cuboid import cuboid_bounds
 from posecore.records import CategoryInfo, DatasetInfo, ModelInfo
-from synth.config import SynthConfig, to_plain
+from synth.config import SynthConfig, recorded_config, to_plain
 from synth.objects import instance_surface_points
 from synth.pool import ModelPool, build_mesh, build_pool
 from synth.spec import SceneResult
@@ -84,7 +84,7 @@ def write_header(out: Path, cfg: SynthConfig, pool: ModelPool, base_seed: int, s
     path = out / "dataset.json"
     if path.exists():
         info = records.read_dataset_info(out)
-        old = dict(info.generator.get("config", {}))
+        old = recorded_config(dict(info.generator.get("config", {}))) or {}
         old.pop("occlusion", None)
         if old != plain or info.generator.get("base_seed") != base_seed:
             diff = sorted(k for k in set(plain) | set(old) if old.get(k) != plain.get(k))

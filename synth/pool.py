@@ -69,13 +69,19 @@ def build_mesh(source: MeshSource) -> BuiltMesh:
     )
 
 
-@lru_cache(maxsize=256)
+@lru_cache(maxsize=4096)  # a whole pool of 200 instances per category stays cached
 def _build_mesh_cached(
     kind: str, category: str, seed: int, path: str, shape: str, settings: str
 ) -> BuiltMesh:
     if kind == "builtin":
         from synth.shapes import make_instance
 
+        if shape:  # a requested sub-type (car_variants)
+            if category == "car":
+                from synth.shapes.car import make_car
+
+                return BuiltMesh(make_car(seed, shape))
+            return BuiltMesh(make_instance(category, seed, shape))
         return BuiltMesh(make_instance(category, seed))
     if kind == "generic":
         mesh = make_generic(shape, seed)
@@ -117,8 +123,29 @@ def _entry(obj_id: int, category: str, instance: str, source: MeshSource) -> Poo
     return PoolEntry(obj_id, category, instance, source, tuple(float(x) for x in hi - lo), radius)
 
 
+def builtin_source(cfg: SynthConfig, category: str, seed: int) -> MeshSource:
+    """The source of a built-in instance. Cars draw their sub-type from `cfg.car_variants`:
+    today's five (synth.shapes.VARIANTS["car"], in any order) are left to the shape's own
+    draw, so pools made before the option are unchanged; any other list is drawn here, from
+    a stream of the instance's seed."""
+    from synth.shapes import VARIANTS
+
+    variants = list(cfg.car_variants)
+    if category != "car" or sorted(variants) == sorted(VARIANTS["car"]):
+        return MeshSource("builtin", category, seed=seed)
+    rng = np.random.default_rng([seed, 0xCA7])
+    variant = variants[int(rng.integers(len(variants)))]
+    return MeshSource("builtin", category, seed=seed, shape=variant)
+
+
 def build_pool(cfg: SynthConfig, base_seed: int) -> ModelPool:
-    """The model pool of `cfg` (deterministic for the base seed)."""
+    """The model pool of `cfg` (deterministic for the base seed).
+
+    Large pools are the way to show many instances (each obj_id needs its PLY in models/, so
+    instances are not drawn fresh per scene) and stay cheap: 200 cars (222 entries with the
+    occluders and generic shapes) build in about 4 s on the 2-core machine (20 ms a car), and
+    models/ plus dataset.json take 0.5 s more (3.4 MB). Every worker builds the pool again
+    when it starts, once per `restart_every` scenes."""
     entries: list[PoolEntry] = []
     skipped: tuple = ()
     obj_id = 1
@@ -126,7 +153,7 @@ def build_pool(cfg: SynthConfig, base_seed: int) -> ModelPool:
         for ci, category in enumerate(cfg.categories):
             for k in range(cfg.instances_per_category):
                 seed = int(np.random.SeedSequence([base_seed, 7919, ci, k]).generate_state(1)[0])
-                src = MeshSource("builtin", category, seed=seed)
+                src = builtin_source(cfg, category, seed)
                 entries.append(_entry(obj_id, category, f"{category}_{k:03d}", src))
                 obj_id += 1
     else:
@@ -151,7 +178,7 @@ def build_pool(cfg: SynthConfig, base_seed: int) -> ModelPool:
             continue  # already in the pool as a target category
         for k in range(OCCLUDER_INSTANCES):
             seed = int(np.random.SeedSequence([base_seed, 104729, ci, k]).generate_state(1)[0])
-            src = MeshSource("builtin", category, seed=seed)
+            src = builtin_source(cfg, category, seed)
             entries.append(_entry(obj_id, category, f"{category}_occ{k:02d}", src))
             obj_id += 1
     for shape in GENERIC_SHAPES:

@@ -7,21 +7,42 @@ the group from a random azimuth and an elevation within the config's and the tem
 at the distance that gives the requested apparent size. Occluders aimed at a target start on
 the ray from the camera to it; their final offsets are searched by the renderer
 (synth.occluder_placement) to reach the target's occlusion level.
+
+Domain randomisation (docs/config.md: roll_deg, principal_offset, body_*, part_colors_p,
+light_kelvin, light_strength, hdris, backdrops) draws from streams of its own, one per aspect
+(`aspect_rng`: camera, body per target, light per light, backdrop), never from the layout's
+stream: with those options at their defaults a scene is what it was before they existed, and
+changing one option changes only its aspect of the scene. The camera (`camera_intrinsics`,
+`roll_camera`, `fit_distance`) is the one implementation every split uses.
 """
 
 from __future__ import annotations
 
 import importlib.util
 import math
+import zlib
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 from posecore import se3
 from synth.config import SynthConfig
+from synth.materials import kelvin_rgb
 from synth.pool import GENERIC_CATEGORY, ModelPool, PoolEntry
-from synth.spec import LightSpec, MaterialSpec, ObjectSpec, SceneSpec
+from synth.spec import BackdropSpec, BodySpec, LightSpec, MaterialSpec, ObjectSpec, SceneSpec
 from synth.templates import TemplateInfo
+
+#: scikit-image's bundled photographs (skimage.data, no download; none shows a car) used as
+#: built-in backdrops, in two disjoint halves for `backdrop_subset`
+BUILTIN_BACKDROPS: dict[str, tuple[str, ...]] = {
+    "train": ("astronaut", "camera", "chelsea", "coffee", "coins"),
+    "test": ("clock", "hubble_deep_field", "moon", "rocket", "stereo_motorcycle"),
+}
+HDRI_SUFFIXES = (".exr", ".hdr")
+BACKDROP_SUFFIXES = (".jpg", ".jpeg", ".png")
+#: a camera below the horizon (negative elevation) stays this high above the ground (metres)
+MIN_CAMERA_HEIGHT = 0.1
 
 
 def scene_seed(base_seed: int, scene_id: int, attempt: int = 0) -> int:
@@ -36,6 +57,146 @@ def bundled_hdris() -> list[str]:
         return []
     root = Path(spec.origin).parent
     return sorted(str(p) for p in root.glob("*/datafiles/studiolights/world/*.exr"))
+
+
+@lru_cache(maxsize=16)
+def user_hdris(folder: str) -> tuple[str, ...]:
+    """The .exr / .hdr files under `folder` (recursive, sorted by relative path)."""
+    root = Path(folder)
+    files = [p for p in root.rglob("*") if p.suffix.lower() in HDRI_SUFFIXES and p.is_file()]
+    return tuple(str(p) for p in sorted(files, key=lambda p: p.relative_to(root).as_posix()))
+
+
+@lru_cache(maxsize=16)
+def backdrop_images(source: str, subset: str = "all") -> tuple[str, ...]:
+    """Backdrop images: "builtin" -> "skimage:NAME" of BUILTIN_BACKDROPS, or the .jpg / .png
+    files under a folder (recursive, sorted); subset train / test: the built-in halves, or
+    for a folder the files whose relative path's CRC-32 is even / odd (stable as files are
+    added)."""
+    if source == "builtin":
+        names = BUILTIN_BACKDROPS.get(subset) or sorted(sum(BUILTIN_BACKDROPS.values(), ()))
+        return tuple(f"skimage:{n}" for n in names)
+    root = Path(source)
+    files = sorted(
+        (p for p in root.rglob("*") if p.suffix.lower() in BACKDROP_SUFFIXES and p.is_file()),
+        key=lambda p: p.relative_to(root).as_posix(),
+    )
+    if subset != "all":
+        parity = 0 if subset == "train" else 1
+        files = [
+            p for p in files if zlib.crc32(p.relative_to(root).as_posix().encode()) % 2 == parity
+        ]
+    return tuple(str(p) for p in files)
+
+
+def aspect_rng(seed: int, aspect: str, *index: int) -> np.random.Generator:
+    """The random stream of one randomised aspect (camera, body, light, backdrop) of a scene
+    attempt, independent of the layout's stream and of every other aspect."""
+    return np.random.default_rng([int(seed), zlib.crc32(aspect.encode()), *map(int, index)])
+
+
+def camera_intrinsics(width: int, height: int, f: float, dx: float = 0.0, dy: float = 0.0):
+    """K (3, 3) with square pixels, no skew, the principal point at the image centre
+    ((W - 1) / 2, (H - 1) / 2, pixel-centre convention) moved by (dx, dy) pixels."""
+    cx, cy = (width - 1) / 2, (height - 1) / 2
+    if dx or dy:
+        cx, cy = cx + dx, cy + dy
+    return np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
+
+
+def roll_camera(world_from_cam: np.ndarray, roll: float) -> np.ndarray:
+    """The camera turned by `roll` radians about its optical axis (OpenCV z): the image turns
+    by -roll about the principal point; the camera centre and axis stay."""
+    if roll == 0.0:
+        return world_from_cam
+    out = np.array(world_from_cam, float)
+    out[:3, :3] = out[:3, :3] @ se3.rotation_about("z", roll)
+    return out
+
+
+def fit_distance(
+    half_width: float, f: float, width: int, height: int, roll: float, dx: float, dy: float
+) -> float:
+    """The distance (before adding the largest radius) at which a horizontal segment of
+    half-length `half_width` at the principal point fits inside the image with a 5% margin,
+    the camera rolled by `roll` and the principal point moved by (dx, dy) pixels."""
+    room = math.inf  # half-length in pixels the segment may take
+    c, s = abs(math.cos(roll)), abs(math.sin(roll))
+    if c > 1e-12:
+        room = min(room, (width / 2 - abs(dx)) / c)
+    if s > 1e-12:
+        room = min(room, (height / 2 - abs(dy)) / s)
+    return 1.05 * half_width * f / room
+
+
+def _camera_draws(cfg: SynthConfig, seed: int) -> tuple[float, float, float]:
+    """(roll radians, dx, dy pixels) of a scene attempt (four draws, always made)."""
+    rng = aspect_rng(seed, "camera")
+    mag, sign, ux, uy = rng.random(4)
+    lo, hi = cfg.roll_deg
+    roll = math.radians(lo + (hi - lo) * mag) * (1.0 if sign < 0.5 else -1.0)
+    W, H = cfg.resolution
+    p = cfg.principal_offset
+    return (roll if hi > 0 else 0.0), (2 * ux - 1) * p * W, (2 * uy - 1) * p * H
+
+
+def _body_spec(cfg: SynthConfig, seed: int, j: int) -> BodySpec | None:
+    """Body overrides of target j, None when every body option is at its default."""
+    if (
+        cfg.body_color == "scene"
+        and cfg.body_texture_p is None
+        and cfg.part_colors_p >= 1.0
+        and cfg.body_roughness is None
+        and cfg.body_metallic is None
+    ):
+        return None
+    rng = aspect_rng(seed, "body", j)
+    u_part, u_tex, h, s, v, u_rough, u_metal = rng.random(7)
+    tex_seed = int(rng.integers(2**31))
+    rough, metal = cfg.body_roughness, cfg.body_metallic
+    return BodySpec(
+        color=_hsv_to_rgb(h, s, 0.05 + 0.95 * v) if cfg.body_color == "any" else None,
+        palette=cfg.body_color == "palette",
+        texture=None if cfg.body_texture_p is None else bool(u_tex < cfg.body_texture_p),
+        texture_seed=tex_seed,
+        roughness=None if rough is None else float(rough[0] + (rough[1] - rough[0]) * u_rough),
+        metallic=None if metal is None else float(metal[0] + (metal[1] - metal[0]) * u_metal),
+        part_colors=bool(u_part < cfg.part_colors_p),
+    )
+
+
+def _backdrop_spec(
+    cfg: SynthConfig, seed: int, cam_from_world: np.ndarray, objects: list[ObjectSpec], radii
+) -> BackdropSpec | None:
+    """A backdrop behind every target (bounding spheres), or None."""
+    if cfg.backdrops is None:
+        return None
+    rng = aspect_rng(seed, "backdrop")
+    u_use, u_idx, zoom, ox, oy, u_flip, u_strength = rng.random(7)
+    images = backdrop_images(cfg.backdrops, cfg.backdrop_subset)
+    if u_use >= cfg.backdrop_p or not images:
+        return None
+    far = max(
+        float((cam_from_world @ np.asarray(o.world_from_obj))[2, 3]) + 1.5 * r
+        for o, r in zip(objects, radii, strict=True)
+    )
+    return BackdropSpec(
+        image=images[int(u_idx * len(images)) % len(images)],
+        distance=far + 0.5,
+        zoom=float(0.5 + 0.5 * zoom),
+        offset=(float(ox), float(oy)),
+        flip=bool(u_flip < 0.5),
+        strength=float(0.7 + 0.5 * u_strength),
+    )
+
+
+def _pick_hdri(cfg: SynthConfig, seed: int, bundled: list[str], drawn: int) -> str:
+    """The scene's HDRI: bundled[drawn] (the layout stream's draw, as before), or with
+    `hdris` one of the bundled and the user's files drawn from the world's own stream."""
+    if not cfg.hdris:
+        return bundled[drawn]
+    every = list(bundled) + list(user_hdris(cfg.hdris))
+    return every[int(aspect_rng(seed, "world").integers(len(every)))]
 
 
 def _random_material(rng: np.random.Generator, allow_texture: bool = True) -> MaterialSpec:
@@ -95,10 +256,12 @@ def sample_scene(
         cands = pool.by_category[category]
         entries.append(cands[int(rng.integers(len(cands)))])
 
-    # Camera intrinsics: square pixels, centred principal point.
+    # Camera intrinsics: square pixels, the principal point centred or moved (principal_offset),
+    # and the roll about the optical axis (roll_deg), drawn from the camera's own stream.
     fov = math.radians(rng.uniform(*cfg.fov_deg))
     f = (W / 2) / math.tan(fov / 2)
-    K = np.array([[f, 0.0, (W - 1) / 2], [0.0, f, (H - 1) / 2], [0.0, 0.0, 1.0]])
+    roll, dx, dy = _camera_draws(cfg, seed)
+    K = camera_intrinsics(W, H, f, dx, dy)
 
     # Distance from the apparent size (bounding-sphere diameter over image width) of the
     # targets, then pushed back until the side-by-side group fits the horizontal view.
@@ -107,10 +270,18 @@ def sample_scene(
     distance = float(np.mean(2 * radii * f / (apparent * W)))
     gaps = 0.15 * radii.mean()
     group_width = float(2 * radii.sum() + gaps * (n - 1))
-    distance = max(distance, 1.05 * (group_width / 2) / math.tan(fov / 2) + radii.max())
+    if roll == 0.0 and dx == 0.0 and dy == 0.0:
+        fit = 1.05 * (group_width / 2) / math.tan(fov / 2)
+    else:  # the rolled or shifted view must hold the group too
+        fit = fit_distance(group_width / 2, f, W, H, roll, dx, dy)
+    distance = max(distance, fit + radii.max())
     distance = min(distance, template.max_distance)
 
-    lo = max(cfg.elevation_deg[0], template.elevation_deg[0])
+    # The template's lowest elevation bounds a non-negative minimum; a negative one (below
+    # the targets' horizon) is the config's own, limited by the camera height further down.
+    lo = cfg.elevation_deg[0]
+    if lo >= 0:
+        lo = max(lo, template.elevation_deg[0])
     hi = min(cfg.elevation_deg[1], template.elevation_deg[1])
     elevation = math.radians(rng.uniform(lo, max(lo, hi)))
     azimuth = rng.uniform(0, 2 * math.pi)
@@ -136,14 +307,18 @@ def sample_scene(
                 gt_id=j, obj_id=entry.obj_id, category=entry.category, instance=entry.instance,
                 role="target", source=entry.source, world_from_obj=world_from_obj.tolist(),
                 materials=[_random_material(rng) for _ in range(8)], level=levels[j],
+                body=_body_spec(cfg, seed, j),
             )
         )  # fmt: skip
         x += radii[j] + gaps
 
     look = np.r_[centre, float(np.mean(heights))]
     look += rng.uniform(-0.1, 0.1, 3) * radii.mean()
+    if elevation < 0:  # below the horizon: the camera stays above the ground
+        floor = (MIN_CAMERA_HEIGHT - look[2]) / distance
+        elevation = max(elevation, math.asin(float(np.clip(floor, -1.0, 1.0))))
     eye = look - distance * math.cos(elevation) * view_h + [0, 0, distance * math.sin(elevation)]
-    world_from_cam = se3.look_at(eye, look, up=(0.0, 0.0, 1.0))
+    world_from_cam = roll_camera(se3.look_at(eye, look, up=(0.0, 0.0, 1.0)), roll)
 
     # Occluders: aimed at targets with a level >= 1 (their placement is searched by the
     # renderer), or scattered at random when occlusion is uncontrolled.
@@ -170,32 +345,39 @@ def sample_scene(
             gt_id += 1
 
     lights = []
-    for _ in range(int(rng.integers(cfg.lights[0], cfg.lights[1] + 1))):
+    for i in range(int(rng.integers(cfg.lights[0], cfg.lights[1] + 1))):
         az, el = rng.uniform(0, 2 * math.pi), rng.uniform(0.3, 1.3)
         r = distance * rng.uniform(0.5, 1.5)
         loc = look + r * np.array(
             [math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)]
         )
-        lights.append(
-            LightSpec(
-                kind=str(rng.choice(["POINT", "AREA"])), location=tuple(float(v) for v in loc),
-                power_w=float(rng.uniform(200, 1500) * (r / 5.0) ** 2),
-                color=_hsv_to_rgb(rng.uniform(0.05, 0.15), rng.uniform(0, 0.3), 1.0),
-                size=float(rng.uniform(0.2, 2.0)),
-            )
+        light = LightSpec(
+            kind=str(rng.choice(["POINT", "AREA"])), location=tuple(float(v) for v in loc),
+            power_w=float(rng.uniform(200, 1500) * (r / 5.0) ** 2),
+            color=_hsv_to_rgb(rng.uniform(0.05, 0.15), rng.uniform(0, 0.3), 1.0),
+            size=float(rng.uniform(0.2, 2.0)),
         )  # fmt: skip
+        u_kelvin, u_strength = aspect_rng(seed, "light", i).random(2)
+        if cfg.light_kelvin is not None:
+            k_lo, k_hi = cfg.light_kelvin
+            light.color = kelvin_rgb(k_lo + (k_hi - k_lo) * u_kelvin)
+        s_lo, s_hi = cfg.light_strength
+        if (s_lo, s_hi) != (1.0, 1.0):
+            light.power_w = float(light.power_w * (s_lo + (s_hi - s_lo) * u_strength))
+        lights.append(light)
     if not hdris:
         raise ValueError("bpy's bundled HDRIs were not found: is bpy installed (extra 'synth')?")
+    backdrop = _backdrop_spec(cfg, seed, se3.invert(world_from_cam), objects[:n], radii)
     return SceneSpec(
         scene_id=scene_id, seed=seed, attempt=attempt, width=W, height=H, K=K.tolist(),
         world_from_cam=world_from_cam.tolist(), objects=objects, lights=lights,
-        hdri=hdris[int(rng.integers(len(hdris)))],
+        hdri=_pick_hdri(cfg, seed, hdris, int(rng.integers(len(hdris)))),
         hdri_strength=float(rng.uniform(*cfg.world_strength)),
         hdri_rotation=float(rng.uniform(0, 2 * math.pi)), template=template.blend_path,
         surfaces={s: _random_material(rng) for s in template.surfaces}, samples=cfg.samples,
         denoise=cfg.denoise, cycles_seed=int(rng.integers(2**31)),
         truncation_margin=cfg.truncation_margin, textures=cfg.textures,
-        max_tries=cfg.occlusion.max_tries, bins=dict(cfg.occlusion.bins),
+        max_tries=cfg.occlusion.max_tries, bins=dict(cfg.occlusion.bins), backdrop=backdrop,
     )  # fmt: skip
 
 
@@ -211,4 +393,16 @@ def _pick_occluder(cfg: SynthConfig, pool: ModelPool, rng, target_category: str)
     return cands[int(rng.integers(len(cands)))]
 
 
-__all__ = ["bundled_hdris", "requested_levels", "sample_scene", "scene_seed"]
+__all__ = [
+    "BUILTIN_BACKDROPS",
+    "aspect_rng",
+    "backdrop_images",
+    "bundled_hdris",
+    "camera_intrinsics",
+    "fit_distance",
+    "requested_levels",
+    "roll_camera",
+    "sample_scene",
+    "scene_seed",
+    "user_hdris",
+]

@@ -47,6 +47,47 @@ class MeshSource:
 
 
 @dataclass
+class BodySpec:
+    """Appearance overrides of a target's body (synth.materials.object_materials); a None
+    field keeps what the scene's random slot material gives (today's look).
+
+    The body is the object's parts of kind "paint", or its first part when it has none.
+    color: plain colour (sRGB [0, 1]) of the body; palette: take the part's own hint colour
+    (its family palette, synth/shapes/palette.py) instead; texture: True = an image texture
+    from the texture source (`texture_seed`), False = a plain colour, None = the slot's kind;
+    part_colors: False paints every part (glass, tyres, lamps...) with the body material.
+    """
+
+    color: tuple[float, float, float] | None = None
+    palette: bool = False
+    texture: bool | None = None
+    texture_seed: int = 0
+    roughness: float | None = None
+    metallic: float | None = None
+    part_colors: bool = True
+
+
+@dataclass
+class BackdropSpec:
+    """A photograph shown behind the scene: a camera-facing plane `distance` metres along the
+    optical axis (behind every object) that fills the frame, seen by camera rays only (no
+    shadows, reflections or light on the scene), emitting the photo (sRGB) times `strength`.
+    It is background (pass index 0) in the label passes.
+
+    image: "skimage:NAME" (scikit-image's bundled photos) or an image file. The photo's crop
+    has the frame's aspect ratio: `zoom` (0, 1] of the largest such crop, placed at `offset`
+    (x, y in [0, 1]) of the room left around it; `flip` mirrors it left-right.
+    """
+
+    image: str
+    distance: float
+    zoom: float = 1.0
+    offset: tuple[float, float] = (0.5, 0.5)
+    flip: bool = False
+    strength: float = 1.0
+
+
+@dataclass
 class ObjectSpec:
     """One object of the scene.
 
@@ -68,6 +109,8 @@ class ObjectSpec:
     level: int | None = None
     #: occluders: the gt_id of the target they are aimed at (None: free)
     aimed_at: int | None = None
+    #: targets: body appearance overrides (None: the random slot materials alone)
+    body: BodySpec | None = None
 
 
 @dataclass
@@ -109,6 +152,8 @@ class SceneSpec:
     max_tries: int = 8
     #: level -> [lo, hi) occlusion bin
     bins: dict[int, tuple[float, float]] = field(default_factory=dict)
+    #: a photo behind the scene (None: the template and HDRI alone)
+    backdrop: BackdropSpec | None = None
 
     def targets(self) -> list[ObjectSpec]:
         return [o for o in self.objects if o.role == "target"]

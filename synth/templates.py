@@ -7,6 +7,10 @@ objects); blender_scenes/<name>.json declares where targets may stand and the ca
      "camera": {"elevation_deg": [lo, hi], "max_distance": m},
      "surfaces": ["ground", ...]}                                 # objects given random materials
 
+The camera's elevation range is the config's intersected with the template's, except that a
+negative config minimum (below the targets' horizon) replaces the template's lower bound; the
+sampler then keeps the camera above the ground (synth.sampler.MIN_CAMERA_HEIGHT).
+
 The .blend carries the same values as custom properties (written by build_templates.py) so a
 user editing it in Blender sees them. A user template is a path to a .blend with its sidecar.
 

@@ -2,7 +2,11 @@
 
 Label pass (docs/blender.md "Exact labels"): 1 sample per pixel, pixel filter 0.01 px,
 an emission material override and no bounces, passes Z and Object Index, written to a
-multi-layer EXR and read back with OpenEXR. Bit-exact against pixel-centre ray casting.
+multi-layer EXR and read back with OpenEXR. Bit-exact against pixel-centre ray casting, with
+rolled cameras and off-centre principal points too (the camera comes from K and
+world_from_cam alone). A backdrop photo plane (synth.blender.scene.add_backdrop) stands
+behind every object: background here (pass index 0), its depth recorded like the template's
+surfaces, and hidden with every other mesh in a full-silhouette (`only`) pass.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ import bpy
 import numpy as np
 
 from posecore.conventions import blender_cam_from_opencv_cam
-from synth.materials import part_material
+from synth.materials import backdrop_uv, object_materials
 from synth.pool import build_mesh
 from synth.spec import MaterialSpec, ObjectSpec, SceneSpec
 
@@ -173,10 +173,16 @@ def add_object(obj_spec: ObjectSpec, textures):
     mesh.update()
     inst = built.instance
     n_parts = max(1, built.n_parts)
+    specs = object_materials(
+        obj_spec.materials, obj_spec.body, inst.part_materials, inst.part_colors
+    )
+    shared: dict[int, object] = {}  # parts painted with one body material share it
     for p in range(n_parts):
-        spec = part_material(obj_spec.materials[p % len(obj_spec.materials)],
-                             inst.part_materials[p], inst.part_colors[p])  # fmt: skip
-        mesh.materials.append(_material_for(f"c2f_mat_{obj_spec.gt_id}_{p}", spec, textures))
+        spec = specs[p]
+        if obj_spec.body is None or id(spec) not in shared:
+            mat = _material_for(f"c2f_mat_{obj_spec.gt_id}_{p}", spec, textures)
+            shared[id(spec)] = mat
+        mesh.materials.append(shared[id(spec)])
     if n_parts > 1:
         mesh.polygons.foreach_set("material_index", built.part_ids.astype(np.int32))
     obj = bpy.data.objects.new(f"c2f_obj_{obj_spec.gt_id}", mesh)
@@ -204,14 +210,93 @@ def apply_surfaces(spec: SceneSpec, textures) -> None:
         obj.pass_index = 0
 
 
+def _photo_image(name: str):
+    """A bpy image of a backdrop photo: "skimage:NAME" (scikit-image's bundled data, stored
+    as sRGB bytes) or an image file Blender reads."""
+    if not name.startswith("skimage:"):
+        img = bpy.data.images.load(name, check_existing=True)
+        img.colorspace_settings.name = "sRGB"
+        return img
+    import skimage.data
+
+    rgb = getattr(skimage.data, name.split(":", 1)[1])()
+    if isinstance(rgb, tuple):  # stereo pairs: the left view
+        rgb = rgb[0]
+    rgb = np.asarray(rgb)
+    if rgb.dtype == np.bool_:
+        rgb = rgb.astype(np.uint8) * 255
+    if rgb.ndim == 2:
+        rgb = np.repeat(rgb[:, :, None], 3, axis=2)
+    h, w = rgb.shape[:2]
+    img = bpy.data.images.new(f"c2f_backdrop_{name}", width=w, height=h, alpha=False)
+    img.colorspace_settings.name = "sRGB"
+    rgba = np.ones((h, w, 4), np.float32)
+    rgba[..., :3] = rgb[::-1, :, :3].astype(np.float32) / 255.0  # bottom-up, sRGB bytes
+    img.pixels.foreach_set(rgba.ravel())
+    img.pack()
+    return img
+
+
+def add_backdrop(spec: SceneSpec):
+    """The backdrop photo on a camera-facing plane `distance` along the optical axis, filling
+    the frame (5% past each border); camera rays only, pass index 0 (background)."""
+    bd = spec.backdrop
+    K = np.asarray(spec.K, float)
+    z = float(bd.distance)
+    mx, my = 0.05 * spec.width, 0.05 * spec.height
+    u = np.array([-0.5 - mx, spec.width - 0.5 + mx])
+    v = np.array([-0.5 - my, spec.height - 0.5 + my])
+    x = (u - K[0, 2]) / K[0, 0] * z
+    y = (v - K[1, 2]) / K[1, 1] * z
+    # corners in camera (OpenCV) coordinates: top-left, top-right, bottom-right, bottom-left
+    cam = np.array([[x[0], y[0], z], [x[1], y[0], z], [x[1], y[1], z], [x[0], y[1], z]])
+    M = np.asarray(spec.world_from_cam, float)
+    world = cam @ M[:3, :3].T + M[:3, 3]
+    mesh = bpy.data.meshes.new("c2f_backdrop")
+    mesh.from_pydata(world.tolist(), [], [[0, 3, 2, 1]])  # facing the camera
+    mesh.update()
+    image = _photo_image(bd.image)
+    u0, v0, u1, v1 = backdrop_uv(tuple(image.size), (x[1] - x[0]) / (y[1] - y[0]), bd)
+    if bd.flip:
+        u0, u1 = u1, u0
+    uv = mesh.uv_layers.new(name="UVMap")
+    corner_uv = {0: (u0, v1), 1: (u1, v1), 2: (u1, v0), 3: (u0, v0)}
+    for loop in mesh.loops:
+        uv.data[loop.index].uv = corner_uv[loop.vertex_index]
+    mat = bpy.data.materials.new("c2f_backdrop")
+    mat.use_nodes = True
+    nt = mat.node_tree
+    nt.nodes.clear()
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image = image
+    tex.extension = "EXTEND"
+    em = nt.nodes.new("ShaderNodeEmission")
+    em.inputs["Strength"].default_value = float(bd.strength)
+    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    nt.links.new(tex.outputs["Color"], em.inputs["Color"])
+    nt.links.new(em.outputs["Emission"], out.inputs["Surface"])
+    mesh.materials.append(mat)
+    obj = bpy.data.objects.new("c2f_backdrop", mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    obj.pass_index = 0
+    obj.visible_diffuse = obj.visible_glossy = obj.visible_transmission = False
+    obj.visible_volume_scatter = obj.visible_shadow = False
+    obj["c2f_backdrop"] = True
+    return obj
+
+
 def build_scene(spec: SceneSpec, textures) -> dict[int, object]:
-    """Load the template and add world, lights, camera and objects; gt_id -> bpy object."""
+    """Load the template and add world, lights, camera, the backdrop and the objects;
+    gt_id -> bpy object."""
     load_template(spec.template)
     set_world(spec.hdri, spec.hdri_strength, spec.hdri_rotation)
     add_lights(spec)
     set_camera(np.asarray(spec.K), spec.width, spec.height, np.asarray(spec.world_from_cam))
     apply_surfaces(spec, textures)
+    if spec.backdrop is not None:
+        add_backdrop(spec)
     return {o.gt_id: add_object(o, textures) for o in spec.objects}
 
 
-__all__ = ["build_scene", "purge_orphans", "set_camera", "set_object_pose"]
+__all__ = ["add_backdrop", "build_scene", "purge_orphans", "set_camera",
+           "set_object_pose"]  # fmt: skip

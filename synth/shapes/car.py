@@ -1,4 +1,8 @@
-"""Car (PASCAL3D+ "car"): sedan, hatchback, coupe, SUV or pickup, 3.8-5.35 m long.
+"""Car (PASCAL3D+ "car"): sedan, hatchback, coupe, SUV or pickup, 3.8-5.35 m long, drawn by
+`make_instance("car", seed)`; two more sub-types with other proportions, van (tall, boxy, a
+short nose, 1.9-2.15 m high) and sports (low and wide, a long hood and a fastback, 1.1-1.25 m
+high), are made only on request (`make_car(seed, variant)`, the config's `car_variants`), so
+the five drawn by default and every seed's instance stay as they were.
 
 Object frame (docs/design.md "Conventions"), metres: z up, front toward -y,
 x = y cross z; the builder centres each instance on its bounding box.
@@ -7,9 +11,13 @@ The length runs along y (nose at -y); the tyres touch the lowest plane.
 
 from __future__ import annotations
 
+import numbers
+import zlib
+
 import numpy as np
 
-from synth.shapes.builder import _Builder
+from synth.objects import Instance
+from synth.shapes.builder import VARIANTS, _Builder, make_instance
 from synth.shapes.draws import _chance, _color, _pick, _u
 from synth.shapes.palette import (
     _BLACK,
@@ -52,7 +60,39 @@ _CAR_SPECS = {
         cab=(0.60, 0.70), hood=(0.28, 0.31), rf=(0.55, 0.7), rr=(0.03, 0.08), trunk=(1.5, 1.8),
         of=(0.9, 1.0), orr=(1.1, 1.3), tw=(0.24, 0.28),
     ),
+    # Requested only (CAR_VARIANTS beyond VARIANTS["car"]): a tall one-box van and a low sports
+    # car; their lengths keep a roof (the shrink below is rarely needed).
+    "van": dict(
+        L=(4.6, 5.3), W=(1.9, 2.05), H=(1.9, 2.15), r=(0.32, 0.36), c=(0.16, 0.2),
+        cab=(0.8, 0.95), hood=(0.12, 0.17), rf=(0.45, 0.65), rr=(0.03, 0.08), trunk=(0.05, 0.1),
+        of=(0.8, 0.95), orr=(0.8, 1.0), tw=(0.21, 0.25),
+    ),
+    "sports": dict(
+        L=(4.2, 4.65), W=(1.85, 2.0), H=(1.1, 1.25), r=(0.32, 0.35), c=(0.09, 0.11),
+        cab=(0.34, 0.4), hood=(0.34, 0.4), rf=(0.75, 0.95), rr=(0.9, 1.15), trunk=(0.25, 0.4),
+        of=(0.85, 1.0), orr=(0.75, 0.95), tw=(0.25, 0.3),
+    ),
 }  # fmt: skip
+
+#: every car sub-type: the five `make_instance` draws, then the requested-only ones
+CAR_VARIANTS: tuple[str, ...] = tuple(VARIANTS["car"]) + ("van", "sports")
+
+
+def make_car(seed: int, variant: str) -> Instance:
+    """A car instance of any of CAR_VARIANTS, deterministic for (seed, variant): for the five
+    of VARIANTS["car"] exactly `make_instance("car", seed, variant)` (the same stream: the
+    drawn variant is consumed and replaced by the requested one)."""
+    if variant in VARIANTS["car"]:
+        return make_instance("car", seed, variant)
+    if variant not in CAR_VARIANTS:
+        raise ValueError(f"variant: expected one of {CAR_VARIANTS}, got {variant!r}")
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
+    rng = np.random.default_rng([int(seed), zlib.crc32(b"car")])
+    _pick(rng, VARIANTS["car"])  # the stream stays aligned with make_instance's
+    b = _Builder()
+    _car(rng, b, variant)
+    return b.build("car", f"{variant}_{int(seed)}", variant)
 
 
 def _car(rng: np.random.Generator, b: _Builder, variant: str) -> None:
@@ -63,7 +103,7 @@ def _car(rng: np.random.Generator, b: _Builder, variant: str) -> None:
     belt = H - s["cab"]
     z_nose = belt - _u(rng, 0.06, 0.16)
     lengths = np.array([s["hood"] * L, s["rf"], s["rr"], s["trunk"]])
-    roof_min = 0.9 if variant == "pickup" else 0.6
+    roof_min = {"pickup": 0.9, "van": 2.0}.get(variant, 0.6)
     if L - lengths.sum() < roof_min:  # keep a roof: shrink the other lengths together
         lengths *= (L - roof_min) / lengths.sum()
     hood, rake_f, rake_r, trunk = lengths
@@ -110,7 +150,7 @@ def _car(rng: np.random.Generator, b: _Builder, variant: str) -> None:
 
     # The greenhouse: glass all round, a painted roof slab on top.
     roof_t = 0.04
-    tumble = _u(rng, 0.10, 0.15) if variant in ("suv", "pickup") else _u(rng, 0.16, 0.24)
+    tumble = _u(rng, 0.10, 0.15) if variant in ("suv", "pickup", "van") else _u(rng, 0.16, 0.24)
     w_lo, w_hi = W / 2 - 0.07, W / 2 - tumble
     glass = [(y_ws, belt - 0.01, w_lo), (y_rw, belt - 0.01, w_lo)]
     glass += [(y_rf, H - roof_t, w_hi), (y_rr, H - roof_t, w_hi)]
@@ -142,7 +182,7 @@ def _car(rng: np.random.Generator, b: _Builder, variant: str) -> None:
             _box_lohi((-(W / 2 - 0.03), ya, c + 0.03), (W / 2 - 0.03, yb, c + 0.03 + bump_h)),
         )
     tl_w = _u(rng, 0.15, 0.35)
-    tl_h = _u(rng, 0.2, 0.35) if variant == "suv" else _u(rng, 0.08, 0.2)
+    tl_h = _u(rng, 0.2, 0.35) if variant in ("suv", "van") else _u(rng, 0.08, 0.2)
     z_tl = belt - tail_drop - 0.04 - tl_h / 2
     for sx in (-1.0, 1.0):
         b.add(
@@ -162,7 +202,7 @@ def _car(rng: np.random.Generator, b: _Builder, variant: str) -> None:
     if variant == "suv" and _chance(rng, 0.3):  # spare wheel on the tailgate
         zc = c + 0.25 + r
         b.add("tyre", _cyl((0.0, y1 + 0.02, zc), (0.0, y1 + 0.02 + tw, zc), r, 20))
-    if variant in ("sedan", "coupe") and _chance(rng, 0.2):  # rear spoiler
+    if variant in ("sedan", "coupe", "sports") and _chance(rng, 0.2):  # rear spoiler
         b.add(
             "body",
             _box_lohi(

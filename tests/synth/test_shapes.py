@@ -286,3 +286,38 @@ def test_cuboid_from_surface_points(instances):
     assert np.all(upper > lower)
     with pytest.raises(ValueError, match="n_per_instance"):
         instance_surface_points(planes, n_per_instance=0)
+
+
+# Requested-only car variants (synth.shapes.car.make_car, the config's car_variants): extents
+# (x, y, z) in metres, min / max, like SIZE_RANGES.
+EXTRA_CAR_SIZES = {
+    "van": ((1.85, 2.2), (4.5, 5.6), (1.85, 2.25)),
+    "sports": ((1.8, 2.15), (4.1, 4.9), (1.05, 1.3)),
+}
+
+
+@pytest.mark.parametrize("variant", sorted(EXTRA_CAR_SIZES))
+def test_extra_car_variants(variant):
+    from synth.shapes.car import make_car
+
+    ranges = np.array(EXTRA_CAR_SIZES[variant])
+    cars = [make_car(s, variant) for s in SEEDS]
+    for inst in cars:
+        assert inst.variant == variant and inst.name == f"{variant}_{inst.name.split('_')[-1]}"
+        ext = inst.extents
+        assert ((ext >= ranges[:, 0]) & (ext <= ranges[:, 1])).all(), (inst.name, ext)
+        lo, hi = inst.mesh.bounds
+        assert np.all(np.abs((lo + hi) / 2) < 1e-6 * ext.max())
+        z_min = inst.mesh.vertices[:, 2].min()
+        assert inst.part_vertices("tyre")[:, 2].min() == pytest.approx(z_min, abs=1e-9)
+        y = {p: inst.part_vertices(p)[:, 1].mean() for p in ("headlight", "taillight")}
+        assert y["headlight"] < y["taillight"]
+        assert 60 <= len(inst.mesh.faces) <= 5000
+        for piece in inst.mesh.split(only_watertight=False):
+            assert piece.is_watertight and piece.volume > 0, inst.name
+    again = make_car(SEEDS[2], variant)
+    np.testing.assert_array_equal(again.mesh.vertices, cars[2].mesh.vertices)
+    # other proportions than today's five: vans are the tallest, sports cars the lowest
+    todays = [make_instance("car", s).extents[2] for s in SEEDS]
+    heights = [c.extents[2] for c in cars]
+    assert min(heights) > max(todays) if variant == "van" else max(heights) < min(todays)
