@@ -3,8 +3,10 @@
 # below the targets' horizon, any body colour with varied roughness and metalness, lights of
 # many colour temperatures and strengths, photo backdrops in half the scenes, and a large
 # instance pool. The factors of the transfer_*.yaml test sets stay outside its ranges: car
-# variants van and sports, textured bodies, bodies without part colours, the test half of the
-# built-in backdrops, very warm or strong lights in a dim world, and rolls beyond 10 degrees.
+# variants van and sports, bodies without part colours, the test half of the built-in
+# backdrops, very warm or strong lights in a dim world, and rolls beyond 10 degrees. Textured
+# bodies are the exception: 30% of bodies are textured (demo_train.yaml textures about a third
+# as well), so transfer_texture.yaml is not out of domain for this preset.
 name: c2f-diverse
 resolution: [320, 240]
 samples: 8
@@ -19,7 +21,7 @@ roll_deg: [0.0, 10.0]
 principal_offset: 0.08
 template: studio
 body_color: any
-body_texture_p: 0.0
+body_texture_p: 0.3
 part_colors_p: 1.0
 body_roughness: [0.05, 0.6]
 body_metallic: [0.0, 0.8]

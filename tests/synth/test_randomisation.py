@@ -473,7 +473,8 @@ def test_transfer_presets_change_one_factor_of_demo_test():
     assert light.light_kelvin[1] < diverse.light_kelvin[0]
     assert light.light_strength[0] > diverse.light_strength[1]
     assert light.world_strength[1] < diverse.world_strength[0]
-    assert diverse.body_texture_p == 0 and diverse.part_colors_p == 1
+    # textured bodies are in training (as in demo_train.yaml): transfer_texture is not unseen
+    assert diverse.body_texture_p == 0.3 and diverse.part_colors_p == 1
     assert diverse.backdrop_subset == "train"
 
 

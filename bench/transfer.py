@@ -1,0 +1,169 @@
+"""Transfer benchmark: a checkpoint's accuracy on its own kind of renders (in domain) beside test
+sets that each change ONE factor training never sees (out of domain), per occlusion level.
+
+Sets (configs/synth/): `in_domain` = demo_test.yaml (the demo's held-out scenes), and one
+`transfer_<factor>.yaml` per factor: shapes (car families not in training), plain
+(single-colour bodies, no part colours), texture (textured bodies), backdrop (real photos
+behind the scene that no training preset uses), light (strength and colour temperature outside
+the training ranges), roll (in-plane camera roll). Each set is rendered once per level with
+`c2f synth` (resumable: a re-run reuses finished scenes) and scored with `c2f infer` + `c2f
+eval`. Confirm a gain on a fresh `--seed` before claiming it.
+
+Prints one JSON line: per set and level acc @ pi/6, n and mAP, estimates per image over targets
+per image, and `ood_over_id_L0` (the mean out-of-domain L0 accuracy over the in-domain L0
+accuracy); writes OUT/transfer.md (a table) and OUT/transfer.json.
+
+    python bench/transfer.py --checkpoint RUN/checkpoints/last.pt --out OUT
+        [--sets in_domain,shapes,...] [--levels 0,2] [--scenes 10] [--seed 300]
+        [--resolution 320x240] [--samples 8] [--infer-config configs/infer/fast.yaml]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: set name -> synth preset (configs/synth/)
+SETS = {
+    "in_domain": "demo_test.yaml",
+    "shapes": "transfer_shapes.yaml",
+    "plain": "transfer_plain.yaml",
+    "texture": "transfer_texture.yaml",
+    "backdrop": "transfer_backdrop.yaml",
+    "light": "transfer_light.yaml",
+    "roll": "transfer_roll.yaml",
+}
+
+
+def _c2f(*args: str, quiet: bool = True) -> None:
+    """Run `c2f ARGS`, failing loudly with its stderr."""
+    out = subprocess.run([sys.executable, "-m", "c2f", *args], cwd=ROOT, capture_output=True,
+                         text=True)  # fmt: skip
+    if out.returncode != 0:
+        raise SystemExit(f"c2f {' '.join(args[:1])} failed ({out.returncode}):\n{out.stderr}")
+
+
+def render(name: str, out: Path, args) -> Path:
+    """The set's dataset, one split per level (test_L<level>), rendered or resumed."""
+    data = out / name
+    for level in args.levels:
+        _c2f("synth", "--config", str(ROOT / "configs" / "synth" / SETS[name]), "--out", str(data),
+             "--scenes", str(args.scenes), "--seed", str(args.seed), "--split", f"test_L{level}",
+             "--occlusion-level", str(level), "--resolution", args.resolution,
+             "--samples", str(args.samples), "--workers", str(args.workers), "--quiet")  # fmt: skip
+    return data
+
+
+def score(name: str, data: Path, out: Path, args) -> dict:
+    """`c2f infer` + `c2f eval` on one set: per-level figures and the estimate count."""
+    pred, metrics = out / f"{name}_pred.json", out / f"{name}_metrics.json"
+    t0 = time.perf_counter()
+    _c2f("infer", "--checkpoint", args.checkpoint, "--input", str(data), "--out", str(pred),
+         "--config", args.infer_config, "--quiet")  # fmt: skip
+    seconds = time.perf_counter() - t0
+    _c2f("eval", "--pred", str(pred), "--gt", str(data), "--out", str(metrics))
+    m = json.loads(metrics.read_text())
+    images = json.loads(pred.read_text())["images"]
+    estimates = sum(len(im["objects"]) for im in images)
+    targets = m["overall"]["n"]
+    return {
+        "per_level": {
+            f"L{lv}": {"acc_pi6": s.get("acc_pi6"), "n": s.get("n")}
+            for lv, s in sorted(m["per_level"].items())
+        },
+        "acc_pi6": m["overall"].get("acc_pi6"),
+        "map": m["overall"].get("map"),
+        "images": len(images),
+        "estimates_per_target": estimates / targets if targets else None,
+        "infer_seconds": seconds,
+    }
+
+
+def summary(results: dict) -> dict:
+    """The headline ratio: mean out-of-domain L0 accuracy over the in-domain L0 accuracy."""
+
+    def l0(r):
+        return r["per_level"].get("L0", {}).get("acc_pi6")
+
+    ood = [l0(r) for name, r in results.items() if name != "in_domain" and l0(r) is not None]
+    id_l0 = l0(results["in_domain"]) if "in_domain" in results else None
+    mean_ood = sum(ood) / len(ood) if ood else None
+    ratio = mean_ood / id_l0 if mean_ood is not None and id_l0 else None
+    return {"in_domain_L0": id_l0, "ood_L0_mean": mean_ood, "ood_over_id_L0": ratio}
+
+
+def table(results: dict, levels: list[int]) -> str:
+    """Markdown: one row per set, acc @ pi/6 per level (n), overall, mAP, estimates/target."""
+    head = ["set"] + [f"L{lv}" for lv in levels] + ["overall", "mAP", "estimates / target"]
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+
+    def f(x):
+        return "-" if x is None else f"{x:.3f}"
+
+    for name, r in results.items():
+        cells = [name]
+        for lv in levels:
+            s = r["per_level"].get(f"L{lv}", {})
+            cells.append(f"{f(s.get('acc_pi6'))} ({s.get('n', 0)})")
+        cells += [f(r["acc_pi6"]), f(r["map"]), f(r["estimates_per_target"])]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--out", required=True, help="folder for the rendered sets and the results")
+    ap.add_argument("--sets", default=",".join(SETS), help=f"comma-separated of {list(SETS)}")
+    ap.add_argument("--levels", default="0,2", help="occlusion levels (default 0,2)")
+    ap.add_argument("--scenes", type=int, default=10, help="scenes per set and level")
+    ap.add_argument("--seed", type=int, default=300, help="base seed of every set")
+    ap.add_argument("--resolution", default="320x240")
+    ap.add_argument("--samples", type=int, default=8)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--infer-config", default=str(ROOT / "configs" / "infer" / "fast.yaml"))
+    args = ap.parse_args(argv)
+    names = [s for s in args.sets.split(",") if s]
+    unknown = [s for s in names if s not in SETS]
+    if unknown:
+        print(f"--sets: unknown {unknown}; known: {list(SETS)}", file=sys.stderr)
+        return 2
+    try:
+        args.levels = [int(x) for x in args.levels.split(",")]
+    except ValueError:
+        print(f"--levels: expected comma-separated integers, got {args.levels!r}", file=sys.stderr)
+        return 2
+    if not Path(args.checkpoint).is_file():
+        print(f"--checkpoint: {args.checkpoint} not found", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results = {}
+    t0 = time.perf_counter()
+    for i, name in enumerate(names):
+        print(f"[transfer] {i + 1}/{len(names)} {name}: render + infer", file=sys.stderr)
+        results[name] = score(name, render(name, out, args), out, args)
+    line = {
+        "bench": "transfer",
+        "checkpoint": args.checkpoint,
+        "seed": args.seed,
+        "scenes_per_level": args.scenes,
+        "levels": args.levels,
+        "sets": results,
+        **summary(results),
+        "seconds": time.perf_counter() - t0,
+    }
+    (out / "transfer.json").write_text(json.dumps(line, indent=1))
+    (out / "transfer.md").write_text(table(results, args.levels) + "\n")
+    print(json.dumps(line))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
