@@ -16,6 +16,7 @@ accuracy); writes OUT/transfer.md (a table) and OUT/transfer.json.
     python bench/transfer.py --checkpoint RUN/checkpoints/last.pt --out OUT
         [--sets in_domain,shapes,...] [--levels 0,2] [--scenes 10] [--seed 300]
         [--resolution 320x240] [--samples 8] [--infer-config configs/infer/fast.yaml]
+    python bench/transfer.py --smoke    # CI: a 2-step toy model, two sets, one tiny scene each
 """
 
 from __future__ import annotations
@@ -116,10 +117,24 @@ def table(results: dict, levels: list[int]) -> str:
     return "\n".join(lines)
 
 
+def smoke_checkpoint(folder: Path) -> str:
+    """A 2-step tiny model on the toy dataset (seconds): the figures mean nothing, the run
+    checks the plumbing."""
+    sys.path.insert(0, str(ROOT))
+    from testing.presets import TINY_TRAIN
+    from testing.toydata import write_toy_dataset
+
+    data = write_toy_dataset(folder / "toy", n_images=6, seed=1)
+    _c2f("train", "--config", str(TINY_TRAIN), "--data", str(data), "--out", str(folder / "run"),
+         "--max-steps", "2", "--no-progress")  # fmt: skip
+    return str(folder / "run" / "checkpoints" / "last.pt")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--checkpoint", required=True)
-    ap.add_argument("--out", required=True, help="folder for the rendered sets and the results")
+    ap.add_argument("--checkpoint", help="the model (required unless --smoke)")
+    ap.add_argument("--out", help="folder for the rendered sets and the results")
+    ap.add_argument("--smoke", action="store_true", help="tiny plumbing run for CI")
     ap.add_argument("--sets", default=",".join(SETS), help=f"comma-separated of {list(SETS)}")
     ap.add_argument("--levels", default="0,2", help="occlusion levels (default 0,2)")
     ap.add_argument("--scenes", type=int, default=10, help="scenes per set and level")
@@ -129,6 +144,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--infer-config", default=str(ROOT / "configs" / "infer" / "fast.yaml"))
     args = ap.parse_args(argv)
+    if args.smoke:
+        import tempfile
+
+        tmp = Path(tempfile.mkdtemp(prefix="c2f-transfer-smoke-"))
+        args.out = args.out or str(tmp / "out")
+        args.checkpoint = smoke_checkpoint(tmp)
+        args.sets, args.levels, args.scenes = "in_domain,roll", "0", 1
+        args.resolution, args.samples, args.workers = "64x48", 1, 1
+    if args.checkpoint is None or args.out is None:
+        print("--checkpoint and --out: required (or --smoke)", file=sys.stderr)
+        return 2
     names = [s for s in args.sets.split(",") if s]
     unknown = [s for s in names if s not in SETS]
     if unknown:
@@ -162,6 +188,10 @@ def main(argv: list[str] | None = None) -> int:
     (out / "transfer.json").write_text(json.dumps(line, indent=1))
     (out / "transfer.md").write_text(table(results, args.levels) + "\n")
     print(json.dumps(line))
+    if args.smoke:
+        import shutil
+
+        shutil.rmtree(Path(args.checkpoint).parents[2], ignore_errors=True)  # the smoke's tmp
     return 0
 
 

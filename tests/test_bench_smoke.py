@@ -55,6 +55,8 @@ def _check(out: dict, schema: dict, where: str = "") -> None:
             assert isinstance(v, str) and DATE.fullmatch(v), (name, v)
         elif kind == "str?":
             assert v is None or isinstance(v, str), (name, v)
+        elif kind == "num?":  # a ratio that is None when its denominator is 0
+            assert v is None or _is_number(v), (name, v)
         elif isinstance(kind, dict):
             assert isinstance(v, dict), (name, v)
             _check(v, kind, f"{name}.")
@@ -141,3 +143,20 @@ def test_synth_throughput_bench_smoke():
     assert out["full_over_bare"] == pytest.approx(out["full_wall_s"] / out["bare_wall_s"])
     assert out["worker_total_over_rgb"] >= 1.0  # the RGB stage is a part of the total
     assert {"total", "rgb"} <= set(out["stage_s_per_scene"])
+
+
+@pytest.mark.slow
+@pytest.mark.bpy
+def test_transfer_bench_smoke():
+    out = _run("transfer.py")
+    level = {"acc_pi6": NUM, "n": int}
+    one_set = {"per_level": {"L0": level}, "acc_pi6": NUM, "images": int,
+               "estimates_per_target": NUM, "infer_seconds": POS}  # fmt: skip
+    _check(out, {"bench": str, "checkpoint": str, "seed": int, "scenes_per_level": int,
+                 "levels": ("ints", 1), "sets": {"in_domain": one_set, "roll": one_set},
+                 "in_domain_L0": NUM, "ood_L0_mean": NUM, "ood_over_id_L0": "num?",
+                 "seconds": POS})  # fmt: skip
+    assert out["bench"] == "transfer" and set(out["sets"]) == {"in_domain", "roll"}
+    for s in out["sets"].values():
+        assert s["images"] >= 1 and s["per_level"]["L0"]["n"] >= 1
+    assert out["ood_L0_mean"] == out["sets"]["roll"]["per_level"]["L0"]["acc_pi6"]
