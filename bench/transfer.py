@@ -5,13 +5,14 @@ Sets (configs/synth/): `in_domain` = demo_test.yaml (the demo's held-out scenes)
 `transfer_<factor>.yaml` per factor: shapes (car families not in training), plain
 (single-colour bodies, no part colours), texture (textured bodies), backdrop (real photos
 behind the scene that no training preset uses), light (strength and colour temperature outside
-the training ranges), roll (in-plane camera roll). Each set is rendered once per level with
+the training ranges), roll (in-plane camera roll); and `all`, every factor at once. Each set
+is rendered once per level with
 `c2f synth` (resumable: a re-run reuses finished scenes) and scored with `c2f infer` + `c2f
 eval`. Confirm a gain on a fresh `--seed` before claiming it.
 
-Prints one JSON line: per set and level acc @ pi/6, n and mAP, estimates per image over targets
-per image, and `ood_over_id_L0` (the mean out-of-domain L0 accuracy over the in-domain L0
-accuracy); writes OUT/transfer.md (a table) and OUT/transfer.json.
+Prints one JSON line: per set and level acc @ pi/6, n and mAP, estimates per target, and
+`ood_over_id_L0` (the mean single-factor L0 accuracy over the in-domain L0 accuracy) and
+`all_over_id_L0` (the same for `all`); writes OUT/transfer.md (a table) and OUT/transfer.json.
 
     python bench/transfer.py --checkpoint RUN/checkpoints/last.pt --out OUT
         [--sets in_domain,shapes,...] [--levels 0,2] [--scenes 10] [--seed 300]
@@ -39,6 +40,7 @@ SETS = {
     "backdrop": "transfer_backdrop.yaml",
     "light": "transfer_light.yaml",
     "roll": "transfer_roll.yaml",
+    "all": "transfer_all.yaml",  # every factor above at once (not counted in ood_L0_mean)
 }
 
 
@@ -92,11 +94,14 @@ def summary(results: dict) -> dict:
     def l0(r):
         return r["per_level"].get("L0", {}).get("acc_pi6")
 
-    ood = [l0(r) for name, r in results.items() if name != "in_domain" and l0(r) is not None]
+    single = [name for name in results if name not in ("in_domain", "all")]
+    ood = [l0(results[name]) for name in single if l0(results[name]) is not None]
     id_l0 = l0(results["in_domain"]) if "in_domain" in results else None
     mean_ood = sum(ood) / len(ood) if ood else None
     ratio = mean_ood / id_l0 if mean_ood is not None and id_l0 else None
-    return {"in_domain_L0": id_l0, "ood_L0_mean": mean_ood, "ood_over_id_L0": ratio}
+    all_l0 = l0(results["all"]) if "all" in results else None
+    return {"in_domain_L0": id_l0, "ood_L0_mean": mean_ood, "ood_over_id_L0": ratio,
+            "all_over_id_L0": all_l0 / id_l0 if all_l0 is not None and id_l0 else None}  # fmt: skip
 
 
 def table(results: dict, levels: list[int]) -> str:

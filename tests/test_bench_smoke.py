@@ -155,6 +155,7 @@ def test_transfer_bench_smoke():
     _check(out, {"bench": str, "checkpoint": str, "seed": int, "scenes_per_level": int,
                  "levels": ("ints", 1), "sets": {"in_domain": one_set, "roll": one_set},
                  "in_domain_L0": NUM, "ood_L0_mean": NUM, "ood_over_id_L0": "num?",
+                 "all_over_id_L0": "num?",
                  "seconds": POS})  # fmt: skip
     assert out["bench"] == "transfer" and set(out["sets"]) == {"in_domain", "roll"}
     for s in out["sets"].values():
