@@ -69,10 +69,19 @@ def test_the_hooks_act_on_bpy_tests_only(rules, monkeypatch, has_bpy, ci, outcom
         rules.pytest_runtest_setup(bpy_item)
 
 
-def test_bpy_is_looked_up_without_importing_it(rules):
+def test_bpy_is_looked_up_without_importing_it():
+    """In a fresh process (this one may have imported bpy through another test): importing bpy
+    takes seconds and changes sys.path, so the lookup must not."""
+    import subprocess
     import sys
 
-    if "bpy" in sys.modules:
-        pytest.skip("bpy was imported by an earlier test of this process")
-    rules.has_bpy()
-    assert "bpy" not in sys.modules  # importing bpy takes seconds and changes sys.path
+    code = (
+        "import importlib.util, sys\n"
+        f"spec = importlib.util.spec_from_file_location('rules', {str(CONFTEST)!r})\n"
+        "m = importlib.util.module_from_spec(spec); spec.loader.exec_module(m)\n"
+        "m.has_bpy()\n"
+        "print('bpy' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"
