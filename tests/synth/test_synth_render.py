@@ -183,13 +183,9 @@ def _our_processes(token: str) -> list[int]:
     return pids
 
 
-@pytest.mark.parametrize(
-    "sig, to_group", [(signal.SIGTERM, False), (signal.SIGINT, True)], ids=["term", "ctrl-c"]
-)
-def test_stop_signal_ends_the_run_cleanly(tmp_path, sig, to_group):
-    """SIGTERM to the parent, or Ctrl-C (SIGINT to the whole process group) while a worker
-    renders: exit 128 + signal with one line and no traceback, no process left, finished
-    scenes whole, no half-written scene, no temp folder."""
+def _start_synth_of_8_scenes(tmp_path):
+    """`c2f synth` of 8 tiny scenes with one worker, in its own session and TMPDIR, returned
+    once the first scene is written: (dataset folder, TMPDIR, the running process)."""
     out, tmp = tmp_path / "ds", tmp_path / "tmp"
     tmp.mkdir()
     cmd = [sys.executable, "-m", "c2f", "synth", "--config", str(TINY), "--out", str(out),
@@ -202,6 +198,17 @@ def test_stop_signal_ends_the_run_cleanly(tmp_path, sig, to_group):
     while not (out / "train" / "000000").is_dir() and time.monotonic() < deadline:
         assert proc.poll() is None, proc.stderr.read()
         time.sleep(0.02)
+    return out, tmp, proc
+
+
+@pytest.mark.parametrize(
+    "sig, to_group", [(signal.SIGTERM, False), (signal.SIGINT, True)], ids=["term", "ctrl-c"]
+)
+def test_stop_signal_ends_the_run_cleanly(tmp_path, sig, to_group):
+    """SIGTERM to the parent, or Ctrl-C (SIGINT to the whole process group) while a worker
+    renders: exit 128 + signal with one line and no traceback, no process left, finished
+    scenes whole, no half-written scene, no temp folder."""
+    out, tmp, proc = _start_synth_of_8_scenes(tmp_path)
     if to_group:
         os.killpg(proc.pid, sig)
     else:
@@ -224,18 +231,7 @@ def test_stop_signal_ends_the_run_cleanly(tmp_path, sig, to_group):
 def test_dead_worker_fails_the_run_with_exit_1(tmp_path):
     """A worker killed from outside (or crashed) ends the run: exit 1, one line naming the
     scene, the other processes gone, finished scenes kept, no temp folder."""
-    out, tmp = tmp_path / "ds", tmp_path / "tmp"
-    tmp.mkdir()
-    cmd = [sys.executable, "-m", "c2f", "synth", "--config", str(TINY), "--out", str(out),
-           "--scenes", "8", "--workers", "1", "--resolution", "96x72", "--samples", "2",
-           "--quiet"]  # fmt: skip
-    proc = subprocess.Popen(cmd, cwd=ROOT, env={**os.environ, "TMPDIR": str(tmp)},
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)  # fmt: skip
-    deadline = time.monotonic() + 120
-    while not (out / "train" / "000000").is_dir() and time.monotonic() < deadline:
-        assert proc.poll() is None, proc.stderr.read()
-        time.sleep(0.02)
+    out, tmp, proc = _start_synth_of_8_scenes(tmp_path)
     workers = [int(p.parent.name) for p in tmp.glob(f"c2f-synth-{proc.pid}/*/blender_*")]
     assert len(workers) == 1, workers
     os.kill(workers[0], signal.SIGKILL)
