@@ -2,7 +2,7 @@
 
     c2f synth --config configs/synth/X.yaml --out DIR [--scenes N] [--seed S] [--workers W]
               [--split NAME] [--resolution WxH] [--samples SPP] [--categories a,b]
-              [--occlusion-level 0|1|2|3|mixed|none] [--shard I/N]
+              [--occlusion-level 0|1|2|3|mixed|none|ladder] [--shard I/N]
 
 Re-running with the same arguments resumes: finished scenes are kept, unfinished ones redone.
 Loads no torch; bpy only in the worker processes.
@@ -78,7 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--samples", type=int, help="Cycles samples per pixel, overrides")
     ap.add_argument("--categories", help="comma-separated target categories, overrides")
     ap.add_argument(
-        "--occlusion-level", choices=["0", "1", "2", "3", "mixed", "none"], help="overrides"
+        "--occlusion-level",
+        choices=["0", "1", "2", "3", "mixed", "none", "ladder"],
+        help="overrides; ladder: each scene once per level of occlusion.levels",
     )
     ap.add_argument("--shard", type=_shard, default=(0, 1), help="I/N: render scenes i %% N == I")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -127,10 +129,16 @@ def main(argv: list[str] | None = None) -> int:
         for s, handler in previous.items():
             signal.signal(s, handler)
     s = summary
+    ladder = cfg.occlusion.level == "ladder"
     print(
         f"c2f synth: {s.rendered} rendered, {s.skipped_existing} already there, {s.dropped} "
-        f"dropped (levels not met) of {s.requested} scenes in {s.wall_seconds:.1f} s"
+        f"dropped (levels not met) of {s.requested} {'ladders' if ladder else 'scenes'} in "
+        f"{s.wall_seconds:.1f} s"
     )
+    if s.rendered:
+        print(f"  {s.images} images; kept at the first layout attempt: {s.first_attempt}")
+    if s.dropped_at_level:
+        print(f"  dropped ladders by the level they missed: {json.dumps(s.dropped_at_level)}")
     print(f"  targets per level: {json.dumps(s.targets_per_level)}")
     print(f"  targets per category: {json.dumps(s.targets_per_category)}")
     if s.rendered:

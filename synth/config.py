@@ -25,10 +25,16 @@ from posecore.pascal3d import PASCAL3D_CATEGORIES
 class OcclusionConfig:
     """Occlusion control of target objects."""
 
-    level: Literal["0", "1", "2", "3", "mixed", "none"] = option(
+    level: Literal["0", "1", "2", "3", "mixed", "none", "ladder"] = option(
         "mixed",
-        "requested level: 0-3, mixed (the quotas below) or none (uncontrolled: occluders at "
-        "random, occlusion only measured)",
+        "requested level: 0-3, mixed (the quotas below), none (uncontrolled: occluders at "
+        "random, occlusion only measured) or ladder (one image per level of `levels`, all "
+        "else fixed)",
+    )
+    levels: list[int] = option(
+        [0, 1, 2, 3],
+        "for level ladder: the level of each image of a scene (image im_id = index); the "
+        "targets, camera, lights, world and Cycles seed are the same in all",
     )
     bins: dict[int, tuple[float, float]] = option(
         dict(DEFAULT_LEVEL_BINS), "level -> [lo, hi) occlusion-ratio bin (posecore.levels)"
@@ -291,7 +297,16 @@ def validate(cfg: SynthConfig) -> None:
             raise ConfigError(
                 f"occlusion.bins[{lvl}]: expected a level 0-3 with 0 <= lo < hi <= 1, got {b}"
             )
-    if occ.level not in ("mixed", "none") and int(occ.level) not in occ.bins:
+    if occ.level == "ladder" and (
+        not occ.levels
+        or any(lvl not in occ.bins for lvl in occ.levels)
+        or len(set(occ.levels)) != len(occ.levels)
+    ):
+        raise ConfigError(
+            f"occlusion.levels: expected distinct levels with bins in occlusion.bins, "
+            f"got {occ.levels}"
+        )
+    if occ.level not in ("mixed", "none", "ladder") and int(occ.level) not in occ.bins:
         raise ConfigError(f"occlusion.level: {occ.level} has no bin in occlusion.bins")
     if occ.level == "mixed":
         if any(k not in occ.bins for k in occ.quotas) or not math.isclose(

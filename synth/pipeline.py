@@ -3,7 +3,9 @@ progress and summary. bpy is imported only inside the worker processes.
 
 Scenes are independent: scene i of base seed S is made by attempts (i, 0), (i, 1), ... (each a
 fresh layout from `synth.sampler`) until one meets the requested occlusion levels, at most
-`MAX_LAYOUTS` times, else it is dropped and counted. A finished scene is a complete folder
+`MAX_LAYOUTS` times, else it is dropped and counted. An occlusion ladder (occlusion.level
+ladder) is one scene of several images, kept only when every image meets its level, retried
+and dropped as a whole. A finished scene is a complete folder
 (written by posecore.records.scene_transaction), so re-running the same command skips it and
 redoes only unfinished ones; `--shard I/N` renders scenes with i % N == I.
 
@@ -42,6 +44,10 @@ from synth.spec import SceneResult
 
 MAX_LAYOUTS = 3
 GENERATOR_NAME = "c2f synth"
+#: version of the scene sampling (synth.sampler): 2 draws every occluder set from a stream of
+#: its own (occlusion ladders); a dataset of another version is never resumed or extended,
+#: since the same config and seed now give other scenes
+LAYOUT_VERSION = 2
 #: allowed split names: a plain folder name beside models/ (no path, no dot)
 SPLIT_NAME = re.compile(r"[A-Za-z0-9_-]+")
 #: hidden file in --out while a new dataset's header (models/, dataset.json) is being written:
@@ -60,7 +66,13 @@ class Summary:
     requested: int = 0
     skipped_existing: int = 0
     rendered: int = 0
+    #: images written (a ladder scene holds one per level)
+    images: int = 0
     dropped: int = 0
+    #: dropped ladders by the level of the image whose occlusion was not met (last attempt)
+    dropped_at_level: dict[str, int] = field(default_factory=dict)
+    #: scenes kept at their first layout attempt
+    first_attempt: int = 0
     #: unreadable user meshes skipped (with a warning each)
     skipped_meshes: int = 0
     targets_per_level: dict[str, int] = field(default_factory=dict)
@@ -86,6 +98,12 @@ def write_header(out: Path, cfg: SynthConfig, pool: ModelPool, base_seed: int, s
         info = records.read_dataset_info(out)
         old = recorded_config(dict(info.generator.get("config", {}))) or {}
         old.pop("occlusion", None)
+        layout = info.generator.get("layout_version", 1)
+        if layout != LAYOUT_VERSION:
+            raise ValueError(
+                f"--out: {out} was made by an older c2f synth (layout version {layout}, now "
+                f"{LAYOUT_VERSION}: the same config and seed give other scenes); use a new folder"
+            )
         if old != plain or info.generator.get("base_seed") != base_seed:
             diff = sorted(k for k in set(plain) | set(old) if old.get(k) != plain.get(k))
             raise ValueError(
@@ -117,6 +135,7 @@ def write_header(out: Path, cfg: SynthConfig, pool: ModelPool, base_seed: int, s
         "name": GENERATOR_NAME,
         "config": {**plain, "occlusion": occlusion},
         "base_seed": int(base_seed),
+        "layout_version": LAYOUT_VERSION,
         "splits": {split: {"occlusion": occlusion}},
     }
     # Every scene's transaction holds the rgb, the depth EXR and both masks of every object
@@ -451,6 +470,7 @@ def run(
     )
     threads = max(1, (os.cpu_count() or 1) // max(1, workers))
     levels: Counter = Counter()
+    dropped_at: Counter = Counter()
     cats: Counter = Counter()
     stage: Counter = Counter()
     passes_total = 0
@@ -486,12 +506,16 @@ def run(
                         raise RuntimeError(f"scene {futures[fut]} failed: {exc!r}") from exc
                     if res.ok:
                         summary.rendered += 1
-                        levels.update(str(v) for v in res.levels.values())
+                        summary.images += res.images
+                        summary.first_attempt += res.attempt == 0
+                        levels.update(str(v) for v in res.levels)
                         cats.update(res.categories.values())
                         stage.update(res.seconds)
                         passes_total += res.label_passes
                     else:
                         summary.dropped += 1
+                        if res.failed_level is not None:
+                            dropped_at[str(res.failed_level)] += 1
                     bar.update(1)
                     elapsed = bar.format_dict["elapsed"] or 1e-9
                     bar.set_postfix(scenes_per_min=f"{60 * bar.n / elapsed:.1f}",
@@ -506,6 +530,7 @@ def run(
         if tmp_root is not None:
             shutil.rmtree(tmp_root, ignore_errors=True)
     summary.targets_per_level = dict(sorted(levels.items()))
+    summary.dropped_at_level = dict(sorted(dropped_at.items()))
     summary.targets_per_category = dict(sorted(cats.items()))
     n = max(1, summary.rendered)
     summary.stage_seconds_per_scene = {k: v / n for k, v in sorted(stage.items())}

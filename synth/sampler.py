@@ -1,7 +1,10 @@
 """Seeded scene sampling: (config, model pool, template, base seed, scene index, attempt) ->
 SceneSpec. bpy-free; every scene can be regenerated alone from its seed.
 
-Layout: the targets stand on the ground (z = 0) side by side across the camera's view (so that
+Random streams: the layout's (targets, camera, lights, world, materials) and one per occluder
+set (`_occluders`: per target and requested level), so the levels of one seed differ only in
+their occluders; an occlusion ladder (`ladder_levels`) is a scene with one occluder set per
+image. Layout: the targets stand on the ground (z = 0) side by side across the camera's view (so that
 they rarely hide each other unless asked to), each turned to a random yaw; the camera looks at
 the group from a random azimuth and an elevation within the config's and the template's range,
 at the distance that gives the requested apparent size. Occluders aimed at a target start on
@@ -223,16 +226,62 @@ def _hsv_to_rgb(h: float, s: float, v: float) -> tuple[float, float, float]:
     return tuple(float(x) for x in rgb)
 
 
-def requested_levels(cfg: SynthConfig, rng: np.random.Generator, n: int) -> list[int | None]:
-    """Occlusion level requested for each of n targets."""
+def requested_levels(cfg: SynthConfig, seed: int, n: int) -> list[int | None]:
+    """Occlusion level requested for each of n targets (None: uncontrolled, or a ladder, whose
+    levels are per image: `ladder_levels`). Mixed levels come from the scene's "levels"
+    stream, so that they shift no other draw."""
     occ = cfg.occlusion
-    if occ.level == "none":
+    if occ.level in ("none", "ladder"):
         return [None] * n
     if occ.level == "mixed":
         levels = sorted(occ.quotas)
         p = np.array([occ.quotas[k] for k in levels])
+        rng = aspect_rng(seed, "levels")
         return [int(x) for x in rng.choice(levels, size=n, p=p / p.sum())]
     return [int(occ.level)] * n
+
+
+def ladder_levels(cfg: SynthConfig) -> list[int] | None:
+    """The level of each image of a ladder scene (image im_id = index), None when the config
+    asks for one image per scene."""
+    return list(cfg.occlusion.levels) if cfg.occlusion.level == "ladder" else None
+
+
+def _occluders(
+    cfg: SynthConfig,
+    pool: ModelPool,
+    seed: int,
+    target: int,
+    category: str,
+    level: int | None,
+    image: int | None,
+    first_gt_id: int,
+) -> list[ObjectSpec]:
+    """The occluders aimed at target `target` (gt_id) for one image, drawn from their own
+    stream (aspect "occluders", per target and requested level): adding, skipping or changing
+    them shifts no other draw of the scene, so a level-0 image shows the same lights, world
+    and materials as a level-3 one, and a ladder's image of level L is the scene that
+    `--occlusion-level L` makes of the same seed. Uncontrolled (level None): 0 to max."""
+    if level == 0:
+        return []
+    rng = aspect_rng(seed, "occluders", target, -1 if level is None else level)
+    k_lo, k_hi = cfg.occlusion.occluders_per_target
+    count = int(rng.integers(k_lo, k_hi + 1))
+    if level is None:
+        count = int(rng.integers(0, k_hi + 1))
+    out = []
+    for k in range(count):
+        entry = _pick_occluder(cfg, pool, rng, category)
+        out.append(
+            ObjectSpec(
+                gt_id=first_gt_id + k, obj_id=entry.obj_id, category=entry.category,
+                instance=entry.instance, role="occluder", source=entry.source,
+                world_from_obj=np.eye(4).tolist(),
+                materials=[_random_material(rng) for _ in range(8)],
+                aimed_at=target, image=image,
+            )
+        )  # fmt: skip
+    return out
 
 
 def sample_scene(
@@ -249,7 +298,8 @@ def sample_scene(
     rng = np.random.default_rng(seed)
     W, H = cfg.resolution
     n = int(rng.integers(cfg.targets_per_scene[0], cfg.targets_per_scene[1] + 1))
-    levels = requested_levels(cfg, rng, n)
+    levels = requested_levels(cfg, seed, n)
+    ladder = ladder_levels(cfg)
     entries: list[PoolEntry] = []
     for _ in range(n):
         category = cfg.categories[int(rng.integers(len(cfg.categories)))]
@@ -321,28 +371,18 @@ def sample_scene(
     world_from_cam = roll_camera(se3.look_at(eye, look, up=(0.0, 0.0, 1.0)), roll)
 
     # Occluders: aimed at targets with a level >= 1 (their placement is searched by the
-    # renderer), or scattered at random when occlusion is uncontrolled.
+    # renderer), or scattered at random when occlusion is uncontrolled; in a ladder, a set per
+    # image (its level for every target). Each set is drawn from a stream of its own.
     gt_id = n
-    for j in range(n):
-        lvl = levels[j]
-        if lvl == 0:
-            continue
-        k_lo, k_hi = cfg.occlusion.occluders_per_target
-        count = int(rng.integers(k_lo, k_hi + 1))
-        if lvl is None:
-            count = int(rng.integers(0, k_hi + 1))
-        for _ in range(count):
-            entry = _pick_occluder(cfg, pool, rng, entries[j].category)
-            objects.append(
-                ObjectSpec(
-                    gt_id=gt_id, obj_id=entry.obj_id, category=entry.category,
-                    instance=entry.instance, role="occluder", source=entry.source,
-                    world_from_obj=np.eye(4).tolist(),
-                    materials=[_random_material(rng) for _ in range(8)],
-                    aimed_at=j,
-                )
-            )  # fmt: skip
-            gt_id += 1
+    images: list[tuple[int | None, int | None]] = (
+        [(None, None)] if ladder is None else list(enumerate(ladder))
+    )
+    for image, image_level in images:
+        for j in range(n):
+            lvl = levels[j] if ladder is None else image_level
+            occs = _occluders(cfg, pool, seed, j, entries[j].category, lvl, image, gt_id)
+            objects.extend(occs)
+            gt_id += len(occs)
 
     lights = []
     for i in range(int(rng.integers(cfg.lights[0], cfg.lights[1] + 1))):
@@ -378,6 +418,7 @@ def sample_scene(
         denoise=cfg.denoise, cycles_seed=int(rng.integers(2**31)),
         truncation_margin=cfg.truncation_margin, textures=cfg.textures,
         max_tries=cfg.occlusion.max_tries, bins=dict(cfg.occlusion.bins), backdrop=backdrop,
+        ladder=ladder,
     )  # fmt: skip
 
 
@@ -400,6 +441,7 @@ __all__ = [
     "bundled_hdris",
     "camera_intrinsics",
     "fit_distance",
+    "ladder_levels",
     "requested_levels",
     "roll_camera",
     "sample_scene",

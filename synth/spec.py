@@ -109,6 +109,9 @@ class ObjectSpec:
     level: int | None = None
     #: occluders: the gt_id of the target they are aimed at (None: free)
     aimed_at: int | None = None
+    #: occluders of a ladder scene: the image (index into SceneSpec.ladder) they appear in,
+    #: hidden in the others; None: in every image
+    image: int | None = None
     #: targets: body appearance overrides (None: the random slot materials alone)
     body: BodySpec | None = None
 
@@ -154,9 +157,23 @@ class SceneSpec:
     bins: dict[int, tuple[float, float]] = field(default_factory=dict)
     #: a photo behind the scene (None: the template and HDRI alone)
     backdrop: BackdropSpec | None = None
+    #: an occlusion ladder: the requested level of every target in each image (image im_id =
+    #: index), all else fixed; None: one image, the targets' own `level`s
+    ladder: list[int] | None = None
 
     def targets(self) -> list[ObjectSpec]:
         return [o for o in self.objects if o.role == "target"]
+
+    def image_count(self) -> int:
+        return 1 if self.ladder is None else len(self.ladder)
+
+    def in_image(self, obj: ObjectSpec, image: int) -> bool:
+        """Whether an object appears in image `image` (targets appear in all)."""
+        return obj.image is None or obj.image == image
+
+    def requested_level(self, obj: ObjectSpec, image: int) -> int | None:
+        """A target's requested level in image `image` (None: uncontrolled)."""
+        return obj.level if self.ladder is None else self.ladder[image]
 
 
 @dataclass
@@ -168,7 +185,12 @@ class SceneResult:
     ok: bool
     reason: str = ""
     attempt: int = 0
-    levels: dict[int, int | None] = field(default_factory=dict)
+    #: the measured level of every target in every image (a ladder: images x targets)
+    levels: list[int | None] = field(default_factory=list)
     categories: dict[int, str] = field(default_factory=dict)
     seconds: dict[str, float] = field(default_factory=dict)
     label_passes: int = 0
+    #: images written (a ladder: one per level)
+    images: int = 0
+    #: a dropped ladder attempt: the level of the image that missed it
+    failed_level: int | None = None

@@ -13,6 +13,7 @@ import math
 import os
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -146,10 +147,13 @@ class SceneRenderer:
         pts = built.vertices * occ.scale @ T[:3, :3].T + T[:3, 3]
         return hull_mask(pts, self.K, self.W, self.H)
 
-    def search(self, target_gid: int, full: np.ndarray, goal: float, placements, rng) -> None:
-        """Set the offsets of the occluders aimed at a target so that the estimated covered
-        share of its full silhouette reaches `goal` (occluders placed one after another)."""
-        occs = [o for o in self.spec.objects if o.aimed_at == target_gid]
+    def search(
+        self, target_gid: int, occs: list[ObjectSpec], full: np.ndarray, goal: float,
+        placements, rng,
+    ) -> None:  # fmt: skip
+        """Set the offsets of the occluders `occs` aimed at a target so that the estimated
+        covered share of its full silhouette reaches `goal` (occluders placed one after
+        another)."""
         n_full = max(1, int(full.sum()))
         covered = np.zeros_like(full)
         for k, occ in enumerate(occs):
@@ -166,97 +170,191 @@ class SceneRenderer:
             self.place(occ, placements[occ.gt_id])
             covered |= self.occluder_hull(occ)
 
+    def show_image(self, image: int) -> None:
+        """Show the objects of one image of the scene (a ladder's occluders of other images
+        are hidden: no pixels, no shadows)."""
+        for o in self.spec.objects:
+            self.objs[o.gt_id].hide_render = not self.spec.in_image(o, image)
 
-def render_scene(
-    spec: SceneSpec, out_scene_dir: Path, textures, image_format: str, threads: int = 1
-) -> SceneResult:
-    """Render, label and write one scene attempt; returns ok=False when the requested levels
-    were not met within spec.max_tries exact label passes (nothing is written then)."""
-    timer = _Timer()
-    t0 = time.perf_counter()
+
+@dataclass
+class ImageLabels:
+    """The verified occlusion of one image of a scene: its objects (targets first, then its
+    occluders; the image's gt_id of each is its index here), the exact label pass, every
+    object's full silhouette and the occlusion figures (keyed by the spec's gt_id)."""
+
+    image: int
+    objects: list[ObjectSpec]
+    label_pass: passes.LabelPass
+    full: dict[int, np.ndarray]
+    totals: dict[int, int]
+    stats: dict
+
+
+#: fresh occluder placements (new directions, sizes and turns) tried for one image before its
+#: scene attempt is given up; each round has spec.max_tries exact label passes
+PLACEMENT_ROUNDS = 3
+#: the highest estimated cover the search aims at, and the largest occluder size (Placement.
+#: size, times the target's radius) it grows occluders to when even that cover falls short
+MAX_GOAL = 0.95
+MAX_OCCLUDER_SIZE = 2.5
+
+
+def _occlude_image(r: SceneRenderer, image: int, full_t, totals_t) -> ImageLabels | None:
+    """Place the occluders of one image until every target of it measures its requested
+    level (None when PLACEMENT_ROUNDS rounds of spec.max_tries exact label passes do not reach
+    them). Only the occluders move: the rest of the scene (a ladder's fixed part) stays."""
+    spec = r.spec
+    r.show_image(image)
+    # The same stream for every image of a ladder: image L is then placed as the single-image
+    # scene of level L of the same seed would be (its occluders are the same, synth.sampler).
     rng = np.random.default_rng([spec.seed, 17])
-    with tempfile.TemporaryDirectory(prefix="c2f_labels_") as tmpdir:
-        r = SceneRenderer(spec, textures, tmpdir, threads)
-        timer.add("build", t0)
-        t = time.perf_counter()
-        targets = spec.targets()
-        full, totals = {}, {}
-        occluders = [o for o in spec.objects if o.role == "occluder"]
-        for o in occluders:  # out of the way while the targets' silhouettes render
-            r.objs[o.gt_id].hide_render = True
-        for o in targets:
-            full[o.gt_id], totals[o.gt_id] = r.full_silhouette(o.gt_id)
-        for o in occluders:
-            r.objs[o.gt_id].hide_render = False
-        timer.add("silhouettes", t)
-
-        t = time.perf_counter()
+    targets = spec.targets()
+    occluders = [o for o in spec.objects if o.role == "occluder" and spec.in_image(o, image)]
+    requested = {o.gt_id: spec.requested_level(o, image) for o in targets}
+    wanted: dict[int, float] = {}
+    for o in targets:
+        lvl = requested[o.gt_id]
+        if lvl is not None and lvl > 0:
+            lo, hi = spec.bins[lvl]
+            wanted[o.gt_id] = float(rng.uniform(lo + 0.25 * (hi - lo), hi - 0.25 * (hi - lo)))
+    lp = None
+    for _round in range(PLACEMENT_ROUNDS):
         placements = {
             o.gt_id: random_placement(rng, upright=o.category != "generic") for o in occluders
         }
-        goals: dict[int, float] = {}
-        for o in targets:
-            if o.level is not None and o.level > 0:
-                lo, hi = spec.bins[o.level]
-                goals[o.gt_id] = float(rng.uniform(lo + 0.25 * (hi - lo), hi - 0.25 * (hi - lo)))
         for o in occluders:  # uncontrolled occluders: a random offset, sometimes clear
-            if r.by_gt[o.aimed_at].level is None:
+            if requested[o.aimed_at] is None:
                 p = placements[o.gt_id]
                 placements[o.gt_id] = Placement(
                     p.lam, p.phi, float(rng.uniform(0, 3)), p.size, p.rotvec
                 )
                 r.place(o, placements[o.gt_id])
-        wanted = dict(goals)
-        ok = False
-        stats = None
-        lp = None
-        for _ in range(spec.max_tries):
-            for gid, goal in goals.items():
-                r.search(gid, full[gid], goal, placements, rng)
-            lp = r.label_pass()
-            stats = measure(lp.id_map, full, totals)
-            ok = True
-            for o in targets:
-                if o.level is None:
+        lp = _search_levels(
+            r, targets, occluders, requested, wanted, placements, full_t, totals_t, rng
+        )
+        if lp is not None:
+            break
+        if not wanted:  # nothing to search: another round would measure the same
+            return None
+    if lp is None:
+        return None
+    full, totals = dict(full_t), dict(totals_t)
+    for o in occluders:  # their own full silhouettes, now that they are placed
+        full[o.gt_id], totals[o.gt_id] = r.full_silhouette(o.gt_id)
+    stats = measure(lp.id_map, full, totals)
+    return ImageLabels(image, targets + occluders, lp, full, totals, stats)
+
+
+def _search_levels(
+    r: SceneRenderer, targets, occluders, requested, wanted, placements, full_t, totals_t, rng
+) -> passes.LabelPass | None:
+    """One round of the occlusion search from `placements`: offsets searched on hull
+    estimates towards each target's goal, verified by an exact label pass, the goals corrected
+    by the measured error, up to spec.max_tries passes. The verified pass, or None."""
+    spec = r.spec
+    goals = dict(wanted)
+    for _ in range(spec.max_tries):
+        for gid, goal in goals.items():
+            aimed = [o for o in occluders if o.aimed_at == gid]
+            r.search(gid, aimed, full_t[gid], goal, placements, rng)
+        lp = r.label_pass()
+        stats = measure(lp.id_map, full_t, totals_t)
+        ok = True
+        for o in targets:
+            lvl = requested[o.gt_id]
+            if lvl is None:
+                continue
+            s = stats[o.gt_id]
+            if level_of(s.occ_ratio, spec.bins) != lvl:
+                ok = False
+                if o.gt_id not in goals:
                     continue
-                s = stats[o.gt_id]
-                if level_of(s.occ_ratio, spec.bins) != o.level:
-                    ok = False
-                    if o.gt_id in goals:
-                        # Secant-like correction of the estimate's bias, kept inside [0, 0.95].
-                        goals[o.gt_id] = float(
-                            np.clip(goals[o.gt_id] + wanted[o.gt_id] - s.occ_ratio, 0.0, 0.95)
-                        )
-            if ok:
+                if goals[o.gt_id] >= MAX_GOAL and s.occ_ratio < wanted[o.gt_id]:
+                    # Too little cover with the occluders as far in as the search goes (small
+                    # or see-through ones, such as chairs): make them bigger.
+                    for occ in occluders:
+                        if occ.aimed_at == o.gt_id:
+                            p = placements[occ.gt_id]
+                            size = min(MAX_OCCLUDER_SIZE, p.size * 1.3)
+                            placements[occ.gt_id] = Placement(
+                                p.lam, p.phi, p.offset, size, p.rotvec
+                            )
+                # Secant-like correction of the estimate's bias, kept inside [0, MAX_GOAL].
+                goals[o.gt_id] = float(
+                    np.clip(goals[o.gt_id] + wanted[o.gt_id] - s.occ_ratio, 0.0, MAX_GOAL)
+                )
+        if ok:
+            return lp
+    return None
+
+
+def render_scene(
+    spec: SceneSpec, out_scene_dir: Path, textures, image_format: str, threads: int = 1
+) -> SceneResult:
+    """Render, label and write one scene attempt: one image, or one per level of a ladder
+    (spec.ladder: the targets' silhouettes are rendered once, each image's occluders placed
+    with the others hidden, then the images rendered one after another in one scene, so that
+    only the occluders differ). Returns ok=False when some image's requested levels were not
+    met within spec.max_tries exact label passes (nothing is written then: a ladder is kept
+    whole or not at all)."""
+    timer = _Timer()
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="c2f_labels_") as tmpdir:
+        r = SceneRenderer(spec, textures, tmpdir, threads)
+        timer.add("build", t0)
+        t = time.perf_counter()
+        targets = spec.targets()
+        full_t, totals_t = {}, {}
+        for o in spec.objects:  # occluders out of the way while the targets' silhouettes render
+            r.objs[o.gt_id].hide_render = o.role == "occluder"
+        for o in targets:
+            full_t[o.gt_id], totals_t[o.gt_id] = r.full_silhouette(o.gt_id)
+        timer.add("silhouettes", t)
+
+        t = time.perf_counter()
+        images: list[ImageLabels] = []
+        for image in range(spec.image_count()):
+            labels = _occlude_image(r, image, full_t, totals_t)
+            if labels is None:
                 break
+            images.append(labels)
         timer.add("occlusion_search", t)
+        ok = len(images) == spec.image_count()
         result = SceneResult(spec.scene_id, ok, attempt=spec.attempt, label_passes=r.n_passes)
         if not ok:
-            result.reason = "occlusion levels not met"
+            failed = len(images)
+            level = spec.ladder[failed] if spec.ladder is not None else None
+            result.reason = "occlusion levels not met" + (
+                f" (image {failed}, level {level})" if level is not None else ""
+            )
+            result.failed_level = level
             result.seconds = timer.t
             return result
 
-        t = time.perf_counter()
-        for o in occluders:  # their own full silhouettes, now that they are placed
-            full[o.gt_id], totals[o.gt_id] = r.full_silhouette(o.gt_id)
-        stats = measure(lp.id_map, full, totals)
-        timer.add("silhouettes", t)
-
+        ext = ".png" if image_format == "png" else ".jpg"
         with records.scene_transaction(out_scene_dir) as tmp_scene:
-            t = time.perf_counter()
-            rgb_file = records.rgb_path(tmp_scene, 0, ".png" if image_format == "png" else ".jpg")
-            rgb_file.parent.mkdir(parents=True, exist_ok=True)
-            passes.render_rgb(
-                str(rgb_file), r.K, r.W, r.H, r.world_from_cam, spec.samples, spec.denoise,
-                spec.cycles_seed, image_format,
-            )  # fmt: skip
-            strip_image_metadata(rgb_file)
-            timer.add("rgb", t)
-            t = time.perf_counter()
-            _write_labels(tmp_scene, spec, r, lp, full, stats)
-            timer.add("write", t)
-        result.levels = {o.gt_id: level_of(stats[o.gt_id].occ_ratio, spec.bins) for o in targets}
+            frames = []
+            for im in images:
+                t = time.perf_counter()
+                r.show_image(im.image)
+                rgb_file = records.rgb_path(tmp_scene, im.image, ext)
+                rgb_file.parent.mkdir(parents=True, exist_ok=True)
+                passes.render_rgb(
+                    str(rgb_file), r.K, r.W, r.H, r.world_from_cam, spec.samples, spec.denoise,
+                    spec.cycles_seed, image_format,
+                )  # fmt: skip
+                strip_image_metadata(rgb_file)
+                timer.add("rgb", t)
+                t = time.perf_counter()
+                frames.append(_image_labels(tmp_scene, spec, r, im))
+                timer.add("write", t)
+            records.write_scene_labels(tmp_scene, frames)
+        result.levels = [
+            level_of(im.stats[o.gt_id].occ_ratio, spec.bins) for im in images for o in targets
+        ]
         result.categories = {o.gt_id: o.category for o in targets}
+        result.images = len(images)
         result.seconds = timer.t
         result.label_passes = r.n_passes
         return result
@@ -304,14 +402,21 @@ def strip_image_metadata(path: str | Path) -> None:
         path.write_bytes(clean)
 
 
-def _write_labels(tmp_scene: Path, spec: SceneSpec, r: SceneRenderer, lp, full, stats) -> None:
-    records.write_depth(records.depth_path(tmp_scene, 0), lp.depth)
+def _image_labels(tmp_scene: Path, spec: SceneSpec, r: SceneRenderer, im: ImageLabels):
+    """Write one image's depth and masks; returns its FrameRecord. The image's gt_ids are
+    the objects' indices in `im.objects` (targets first, so a target keeps its gt_id in
+    every image of a ladder); the label pass's pass indices are the spec's gt_ids + 1."""
+    lp, full, stats = im.label_pass, im.full, im.stats
+    local = {o.gt_id: k for k, o in enumerate(im.objects)}
+    records.write_depth(records.depth_path(tmp_scene, im.image), lp.depth)
     objects = []
-    for o in spec.objects:
+    for o in im.objects:
         gid = o.gt_id
         visible = (lp.id_map == gid + 1) & full[gid]
-        records.write_mask(records.mask_path(tmp_scene, 0, gid), full[gid])
-        records.write_mask(records.mask_path(tmp_scene, 0, gid, visible=True), visible)
+        records.write_mask(records.mask_path(tmp_scene, im.image, local[gid]), full[gid])
+        records.write_mask(
+            records.mask_path(tmp_scene, im.image, local[gid], visible=True), visible
+        )
         # BOP poses are rigid: an occluder rendered as a scaled copy of its model gets its
         # rigid pose here and the scale in scene_gt_c2f (extra "scale", applied to the model
         # in its own frame first). Targets always have scale 1.
@@ -323,6 +428,8 @@ def _write_labels(tmp_scene: Path, spec: SceneSpec, r: SceneRenderer, lp, full, 
         vp = None
         if cam_from_obj[2, 3] > 0:
             vp = pascal3d.from_cam_from_obj(cam_from_obj, r.K)
+        requested = spec.requested_level(o, im.image) if o.role == "target" else None
+        ladder = {"ladder": spec.scene_id} if spec.ladder is not None else {}
         c2f = C2FInfo(
             category=o.category,
             instance=o.instance,
@@ -331,18 +438,18 @@ def _write_labels(tmp_scene: Path, spec: SceneSpec, r: SceneRenderer, lp, full, 
             occ_ratio=float(s.occ_ratio),
             trunc_ratio=float(s.trunc_ratio),
             level=level_of(s.occ_ratio, spec.bins) if n_full else None,
-            occluders=s.occluders,
+            occluders={local[g]: n for g, n in s.occluders.items()},
             seed=spec.seed,
             extra={
-                "requested_level": o.level,
+                "requested_level": requested,
                 "attempt": spec.attempt,
                 "scale": float(o.scale),
+                **ladder,
                 **({"aimed_at": o.aimed_at} if o.aimed_at is not None else {}),
             },
         )
         objects.append(ObjectRecord(o.obj_id, cam_from_obj, info, c2f))
-    frame = FrameRecord(0, CameraRecord(r.K, 1.0, r.world_from_cam), objects)
-    records.write_scene_labels(tmp_scene, [frame])
+    return FrameRecord(im.image, CameraRecord(r.K, 1.0, r.world_from_cam), objects)
 
 
 def render_bare(

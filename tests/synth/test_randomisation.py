@@ -81,8 +81,10 @@ def _digest_without_new_fields(specs) -> str:
     for s in specs:
         d = _plain(s)
         assert d.pop("backdrop") is None
+        assert d.pop("ladder") is None
         for o in d["objects"]:
             assert o.pop("body") is None
+            assert o.pop("image") is None
         plain.append(d)
     return hashlib.sha256(json.dumps(_norm(plain), sort_keys=True).encode()).hexdigest()[:16]
 
@@ -105,11 +107,14 @@ def _diff(a, b, path="") -> set[str]:
 # ------------------------------------------------------------------ defaults = before
 
 
-# Digests of the specs of scenes 0-5 (base seed 3) made by the code before the randomisation
-# options existed: with the options at their defaults every preset samples the same scenes.
+# Digests of the specs of scenes 0-5 (base seed 3) of layout version 2 (synth.pipeline.
+# LAYOUT_VERSION: every occluder set drawn from a stream of its own), made before the
+# randomisation options were reworked onto it: with the options at their defaults every preset
+# samples the same scenes. A change of these digests is a change of the datasets a config and
+# seed make: it must bump LAYOUT_VERSION (which refuses to resume older datasets).
 BEFORE = {
-    "tiny": "08b80d24d165c5f0",
-    "demo_train": "9704209c43470226",
+    "tiny": "b8940d8bd9cfbcfe",
+    "demo_train": "86181250f6541ab1",
     "demo_test": "57b880a65bd9c8e7",
 }
 
