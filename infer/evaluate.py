@@ -2,7 +2,7 @@
 and per occlusion level; JSON, a Markdown table and a plot of accuracy against level.
 
     c2f eval --pred PRED.json --gt DIR [--out METRICS.json] [--split S]
-             [--rot-threshold RAD] [--add-threshold UNITS] [--trace TRACE.json]
+             [--rot-threshold RAD] [--add-threshold 0.1d|LENGTH] [--trace TRACE.json]
 
 --trace (from `c2f infer --trace`) adds, per level, the stage of the estimator where each
 target's right answer was lost (infer.trace).
@@ -16,7 +16,41 @@ duplicate) does not use up a target that another prediction got right: without i
 by a prediction 6-8 m (over a car's length) away while a 14-19 degree one sat on them
 (docs/results.md). The mAP rule likewise uses up a ground truth only with a true positive.
 ADD over the 26 cuboid points of the category cuboid in dataset.json, in the dataset's length
-unit.
+unit. A category whose dataset.json `symmetry` is "z2" or "zinf" is scored modulo it (rotation
+error and ADD-S, posecore.metrics), in the matching, the accuracies and mAP alike.
+
+mAP (posecore.metrics.mean_average_precision): a true positive needs rotation error below
+--rot-threshold (radians, default pi/3) and ADD below --add-threshold: `0.1d` (the default) =
+0.1 x the category's diameter, a plain number = a length in the dataset's unit (dataset.json
+`length_unit`; before this option took a share, the default was 5.0 units). The JSON's
+`thresholds` states the rule, its unit and the length it means per category.
+
+mAP per occlusion level L (`per_level[L].map`, mean over the categories with a target at L):
+per category, the images holding at least one labelled target of level L, their predictions,
+and as positives their targets of level L. The same images' targets of other levels (or of no
+level) are *ignored*: still matched like any ground truth, but a prediction that passes the
+thresholds on one is dropped (neither TP nor FP), and they are no positives to find; a
+prediction whose nearest target fails the thresholds is a false positive, as in the overall
+mAP. Every level thus keeps the overall rule on its own images: ignoring nothing gives the
+overall mAP of those images, and a correct prediction of a neighbour at another level costs
+nothing.
+
+Occlusion ladders (`c2f synth`'s ladder mode): a scene is a ladder when its targets carry, in
+scene_gt_c2f.json, `ladder` (an int, the scene id) and `requested_level` (0-3): the same
+targets (same gt_id and pose) in every image, at the requested level of each image. A target
+(split, scene, gt_id) is *present* at level L when an image of its ladder is predicted, the
+target is labelled there, and its measured `level` equals the requested L; its accuracy at L
+is 1 if its rotation error is under the threshold (pi/6, pi/18), else 0 (averaged if several
+images request L). `ladder.pairs`: for each L -> L + 1, over the targets present at both, the
+mean drop acc(L) - acc(L + 1) (positive: worse with more occlusion), the number of pairs and
+of ladders, and a 95% interval: percentile bootstrap over ladders (BOOTSTRAP_RESAMPLES
+resamples of the ladders with replacement, the drop recomputed as total over pairs; numpy,
+seed BOOTSTRAP_SEED, so deterministic), null with fewer than 2 ladders. Ladders, not pairs,
+are resampled because a ladder's targets share occluders, background and light, so their
+differences are correlated; and the differences take values -1, 0, 1 over few pairs, where a
+normal interval is poor and can leave [-1, 1]. `ladder.levels`: the accuracy per level over
+the targets present at every level their ladder requests (the paired curve). Absent when no
+predicted image holds a ladder target.
 
 Predicted poses must be poses: a predictions file with a non-finite rotation or translation
 entry, or a rotation that is not one (largest entry of |R^T R - I| above 1e-3, or |det R - 1|
@@ -48,14 +82,59 @@ from infer.paths import check_output_file
 from posecore import metrics, records
 from posecore.cuboid import add_keypoints, diagonal
 
+#: The mAP's default ADD threshold: a share of the category diameter.
+DEFAULT_ADD_THRESHOLD = "0.1d"
+#: The accuracies of the ladder curve: name -> rotation-error threshold (radians).
+ACC_THRESHOLDS = {"acc_pi6": math.pi / 6, "acc_pi18": math.pi / 18}
+BOOTSTRAP_RESAMPLES = 2000
+BOOTSTRAP_SEED = 0
+
+
+@dataclass(frozen=True)
+class AddThreshold:
+    """The mAP's ADD threshold: `value` x the category diameter when `relative`, else a length
+    in the dataset's unit."""
+
+    value: float
+    relative: bool
+
+    def length(self, diameter: float) -> float:
+        """The threshold in dataset length units for a category of this diameter."""
+        return self.value * diameter if self.relative else self.value
+
+
+def parse_add_threshold(text: str | float | AddThreshold) -> AddThreshold:
+    """`0.1d` (a share of the diameter) or a plain number (dataset units); a float is a
+    length. ValueError (naming --add-threshold) unless the number is finite and > 0."""
+    if isinstance(text, AddThreshold):
+        return text
+    s = str(text).strip()
+    relative = isinstance(text, str) and s.lower().endswith("d")
+    try:
+        value = float(s[:-1] if relative else s)
+    except ValueError:
+        value = math.nan
+    if not 0 < value < math.inf:
+        raise ValueError(
+            f"--add-threshold: expected a number > 0, got {text} (a length in dataset units, "
+            "or a share of the category diameter as in 0.1d)"
+        )
+    return AddThreshold(value, relative)
+
 
 @dataclass
 class MatchedObject:
+    """One labelled target after matching: errors (radians, dataset units; NaN = missed),
+    where it is (split, scene_id, im_id, gt_id) and, for a ladder target, its requested
+    level."""
+
     category: str
     level: int | None
     rot_err: float
     add: float
     diameter: float
+    where: tuple[str, int, int, int] = ("", 0, 0, 0)
+    requested: int | None = None
 
 
 def evaluate(
@@ -63,10 +142,15 @@ def evaluate(
     gt_root: str | Path,
     split: str | None = None,
     rot_threshold: float = math.pi / 3,
-    add_threshold: float = 5.0,
+    add_threshold: float | str | AddThreshold = DEFAULT_ADD_THRESHOLD,
 ) -> dict:
-    """The metrics dict of docs/design.md ("Predictions and metrics"): overall,
-    per_category, per_level."""
+    """The metrics dict of docs/design.md ("Predictions and metrics"): thresholds, overall,
+    per_category, per_level, and ladder when the dataset has occlusion ladders.
+
+    rot_threshold: radians. add_threshold: "0.1d" (share of the diameter) or a length in
+    dataset units (a number, or its string) (parse_add_threshold).
+    """
+    add_thr = parse_add_threshold(add_threshold)
     images, checkpoint, model_categories = preds.read(pred_path)
     check_poses(images, pred_path)
     info = records.read_dataset_info(gt_root)
@@ -77,32 +161,58 @@ def evaluate(
         for c, ci in info.categories.items()
         if c in wanted
     }
+    sym = {c: info.categories[c].symmetry for c in kps}
+    diam = {c: diagonal(kp.min(0), kp.max(0)) for c, kp in kps.items()}  # the cuboid's bounds
     by_image = {(im.split, im.scene_id, im.im_id): im for im in images}
     splits = sorted({im.split for im in images}) if split is None else [split]
     matched: list[MatchedObject] = []
     dets: dict[str, list[metrics.Detection]] = defaultdict(list)
-    gts: dict[str, list[metrics.GroundTruth]] = defaultdict(list)
+    gts: dict[str, list[tuple[metrics.GroundTruth, int | None]]] = defaultdict(list)
+    ladder_levels: dict[tuple[str, int], set[int]] = defaultdict(set)
     for sp in splits:
         for scene in records.list_scenes(gt_root, sp):
             for frame in records.read_scene_labels(scene):
                 key = (sp, int(scene.name), frame.im_id)
+                requested = _requested_levels(scene, frame)
+                ladder_levels[(sp, int(scene.name))].update(requested.values())
                 if key in by_image:
-                    matched += _evaluate_frame(key, frame, by_image[key], info, kps, dets, gts)
+                    matched += _evaluate_frame(
+                        key, frame, requested, by_image[key], info, kps, sym, dets, gts
+                    )
 
-    def group(objs: list[MatchedObject], cats: set[str]) -> dict:
+    def ap(cat: str, level: int | None = None) -> float:
+        """The category's AP; with a level, on the images holding a target of that level,
+        the targets of other levels ignored (module docstring)."""
+        g, d = [g for g, _ in gts[cat]], dets[cat]
+        if level is not None:
+            ims = {gt.image for gt, lv in gts[cat] if lv == level}
+            g = [metrics.GroundTruth(gt.image, gt.cam_from_obj, lv != level)
+                 for gt, lv in gts[cat] if gt.image in ims]  # fmt: skip
+            d = [x for x in d if x.image in ims]
+        thr = add_thr.length(diam[cat])
+        return metrics.mean_average_precision(d, g, kps[cat], rot_threshold, thr, sym[cat])
+
+    def group(objs: list[MatchedObject], cats: set[str], level: int | None = None) -> dict:
         s = metrics.summarize(
             [m.rot_err for m in objs], [m.add for m in objs], [m.diameter for m in objs]
         )
-        aps = [metrics.mean_average_precision(dets[c], gts[c], kps[c], rot_threshold, add_threshold)
-               for c in sorted(cats) if gts[c]]  # fmt: skip
+        aps = [ap(c, level) for c in sorted(cats) if gts[c]]
+        aps = [a for a in aps if not math.isnan(a)]
         s["map"] = float(np.mean(aps)) if aps else float("nan")
         return s
 
     cats = {m.category for m in matched}
-    result = {
+    result: dict = {
         "checkpoint": checkpoint,
         "gt": str(gt_root),
-        "thresholds": {"map_rot": rot_threshold, "map_add": add_threshold},
+        "thresholds": {
+            "map_rot": rot_threshold,
+            "map_rot_unit": "rad",
+            "map_add": add_thr.value,
+            "map_add_unit": "diameter" if add_thr.relative else info.length_unit,
+            "map_add_by_category": {c: add_thr.length(diam[c]) for c in sorted(cats)},
+            "length_unit": info.length_unit,
+        },
         "overall": group(matched, cats),
         "per_category": {
             c: group([m for m in matched if m.category == c], {c}) for c in sorted(cats)
@@ -111,10 +221,10 @@ def evaluate(
     }
     for lvl in sorted({m.level for m in matched if m.level is not None}):
         sub = [m for m in matched if m.level == lvl]
-        s = metrics.summarize(
-            [m.rot_err for m in sub], [m.add for m in sub], [m.diameter for m in sub]
-        )
-        result["per_level"][str(lvl)] = s
+        result["per_level"][str(lvl)] = group(sub, {m.category for m in sub}, lvl)
+    ladder = ladder_curve(matched, ladder_levels)
+    if ladder is not None:
+        result["ladder"] = ladder
     return records.finite_or_none(result)
 
 
@@ -140,32 +250,61 @@ def check_poses(images: list[preds.ImagePrediction], pred_path: str | Path) -> N
         )
 
 
-def _evaluate_frame(key, frame, im, info, kps, dets, gts) -> list[MatchedObject]:
-    """Match one image's predictions to its labelled targets, per category; collect the
-    detections and ground truths for mAP."""
-    targets = [
-        o for o in frame.objects
-        if o.cam_from_obj is not None and (o.c2f is None or o.c2f.role == "target")
-    ]  # fmt: skip
-    cats = {info.category_of(o.obj_id) for o in targets} | {o.category for o in im.objects}
-    out = []
-    for cat in sorted(cats & set(kps)):
-        cat_gts = [o for o in targets if info.category_of(o.obj_id) == cat]
-        cat_preds = sorted((o for o in im.objects if o.category == cat), key=lambda o: -o.score)
-        dets[cat] += [metrics.Detection(key, o.score, o.cam_from_obj) for o in cat_preds]
-        gts[cat] += [metrics.GroundTruth(key, g.cam_from_obj) for g in cat_gts]
-        diameter = diagonal(kps[cat].min(0), kps[cat].max(0))  # the cuboid's bounds
-        matches = _match(cat_preds, cat_gts, kps[cat], max_add=diameter)
-        for g, (rot, add) in zip(cat_gts, matches, strict=True):
-            level = g.c2f.level if g.c2f is not None else None
-            out.append(MatchedObject(cat, level, rot, add, diameter))
+def _is_target(o: records.ObjectRecord) -> bool:
+    return o.cam_from_obj is not None and (o.c2f is None or o.c2f.role == "target")
+
+
+def _requested_levels(scene: Path, frame: records.FrameRecord) -> dict[int, int]:
+    """{gt_id: requested level} of the frame's labelled ladder targets (extra `ladder` and
+    `requested_level`). RecordError names a malformed pair."""
+    out = {}
+    for gt_id, o in enumerate(frame.objects):
+        if not _is_target(o) or o.c2f is None or "ladder" not in o.c2f.extra:
+            continue
+        where = f"{scene / 'scene_gt_c2f.json'}[{frame.im_id}][{gt_id}]"
+        ladder, lvl = o.c2f.extra["ladder"], o.c2f.extra.get("requested_level")
+        if not isinstance(ladder, int) or isinstance(ladder, bool):
+            raise records.RecordError(f"{where}.ladder: expected an int, got {ladder!r:.40}")
+        if isinstance(lvl, bool) or lvl not in (0, 1, 2, 3):
+            raise records.RecordError(
+                f"{where}.requested_level: expected 0-3 for a ladder target, got {lvl!r:.40}"
+            )
+        out[gt_id] = lvl
     return out
 
 
-def _match(cat_preds, cat_gts, keypoints, max_add: float) -> list[tuple[float, float]]:
+def _evaluate_frame(key, frame, requested, im, info, kps, sym, dets, gts) -> list[MatchedObject]:
+    """Match one image's predictions to its labelled targets, per category; collect the
+    detections and ground truths (with their levels) for mAP. requested: {gt_id: requested
+    level} of its ladder targets."""
+    targets = [(j, o) for j, o in enumerate(frame.objects) if _is_target(o)]
+    cats = {info.category_of(o.obj_id) for _, o in targets} | {o.category for o in im.objects}
+    out = []
+    for cat in sorted(cats & set(kps)):
+        cat_gts = [(j, o) for j, o in targets if info.category_of(o.obj_id) == cat]
+        cat_preds = sorted((o for o in im.objects if o.category == cat), key=lambda o: -o.score)
+        dets[cat] += [metrics.Detection(key, o.score, o.cam_from_obj) for o in cat_preds]
+        gts[cat] += [(metrics.GroundTruth(key, g.cam_from_obj), _level(g)) for _, g in cat_gts]
+        diameter = diagonal(kps[cat].min(0), kps[cat].max(0))  # the cuboid's bounds
+        poses = [g for _, g in cat_gts]
+        matches = _match(cat_preds, poses, kps[cat], max_add=diameter, symmetry=sym[cat])
+        for (j, g), (rot, add) in zip(cat_gts, matches, strict=True):
+            out.append(MatchedObject(cat, _level(g), rot, add, diameter, (*key, j),
+                                     requested.get(j)))  # fmt: skip
+    return out
+
+
+def _level(o: records.ObjectRecord) -> int | None:
+    return o.c2f.level if o.c2f is not None else None
+
+
+def _match(
+    cat_preds, cat_gts, keypoints, max_add: float, symmetry: str = "none"
+) -> list[tuple[float, float]]:
     """(rotation error, ADD) of each ground truth after greedy matching of the predictions
     (best confidence first) to the nearest unused ground truth by ADD, when that ADD is below
-    max_add (dataset units); (NaN, NaN) for a ground truth no prediction claimed."""
+    max_add (dataset units); (NaN, NaN) for a ground truth no prediction claimed. Errors
+    modulo the category's symmetry."""
     errors = [(math.nan, math.nan)] * len(cat_gts)
     free = list(range(len(cat_gts)))
     for o in cat_preds:
@@ -173,27 +312,95 @@ def _match(cat_preds, cat_gts, keypoints, max_add: float) -> list[tuple[float, f
             break
         gt_poses = np.stack([cat_gts[j].cam_from_obj for j in free])
         adds = metrics.add_error(
-            np.broadcast_to(o.cam_from_obj, gt_poses.shape), gt_poses, keypoints
+            np.broadcast_to(o.cam_from_obj, gt_poses.shape), gt_poses, keypoints, symmetry
         )
         if not (np.isfinite(adds) & (adds < max_add)).any():
             continue  # nowhere near any remaining target: a false positive, not a match
         k = int(np.nanargmin(adds))
         j = free.pop(k)
         R_gt = cat_gts[j].cam_from_obj[:3, :3]
-        rot = float(metrics.rotation_error(o.cam_from_obj[:3, :3], R_gt))
+        rot = float(metrics.rotation_error(o.cam_from_obj[:3, :3], R_gt, symmetry))
         errors[j] = (rot, float(adds[k]))
     return errors
 
 
+def ladder_curve(
+    matched: list[MatchedObject], ladder_levels: dict[tuple[str, int], set[int]]
+) -> dict | None:
+    """The paired occlusion curve of the ladder targets (module docstring): {"pairs": [...],
+    "levels": {...}} with accuracies as shares in [0, 1]; None without a ladder target.
+
+    ladder_levels: {(split, scene_id): the levels its images request}, over all its images.
+    """
+    if not any(m.requested is not None for m in matched):
+        return None
+    names = list(ACC_THRESHOLDS)
+    hits: dict[tuple, dict[int, list[np.ndarray]]] = defaultdict(lambda: defaultdict(list))
+    for m in matched:
+        if m.requested is not None and m.level == m.requested:
+            ok = [not math.isnan(m.rot_err) and m.rot_err < ACC_THRESHOLDS[k] for k in names]
+            split, scene, _, gt_id = m.where
+            hits[(split, scene, gt_id)][m.level].append(np.array(ok, dtype=float))
+    acc = {t: {lv: np.mean(v, axis=0) for lv, v in per.items()} for t, per in hits.items()}
+    pairs = []
+    for lo in range(3):
+        by_ladder: dict[tuple[str, int], list[np.ndarray]] = defaultdict(list)
+        for t, a in acc.items():
+            if lo in a and lo + 1 in a:
+                by_ladder[t[:2]].append(a[lo] - a[lo + 1])
+        if not by_ladder:
+            continue
+        mean, ci = _cluster_bootstrap([np.stack(v) for v in by_ladder.values()])
+        entry: dict = {"from": lo, "to": lo + 1,
+                       "n_pairs": sum(len(v) for v in by_ladder.values()),
+                       "n_ladders": len(by_ladder)}  # fmt: skip
+        for i, k in enumerate(names):
+            entry[f"drop_{k}"] = float(mean[i])
+            entry[f"ci95_{k}"] = None if ci is None else [float(ci[0][i]), float(ci[1][i])]
+        pairs.append(entry)
+    complete = {t: a for t, a in acc.items() if ladder_levels[t[:2]] <= set(a)}
+    levels = {}
+    for lv in sorted({lv for t in complete for lv in ladder_levels[t[:2]]}):
+        rows = [(t[:2], a[lv]) for t, a in complete.items() if lv in ladder_levels[t[:2]]]
+        mean_acc = np.mean([r for _, r in rows], axis=0)
+        levels[str(lv)] = {"n": len(rows), "n_ladders": len({lad for lad, _ in rows}),
+                           **{k: float(mean_acc[i]) for i, k in enumerate(names)}}  # fmt: skip
+    return {
+        "interval": "95% percentile bootstrap over ladders",
+        "resamples": BOOTSTRAP_RESAMPLES,
+        "seed": BOOTSTRAP_SEED,
+        "pairs": pairs,
+        "levels": levels,
+    }
+
+
+def _cluster_bootstrap(clusters: list[np.ndarray]) -> tuple[np.ndarray, tuple | None]:
+    """Mean over all rows of clusters [(n_i, K)], and its 95% percentile interval (lo (K,),
+    hi (K,)) from BOOTSTRAP_RESAMPLES resamples of whole clusters with replacement (seed
+    BOOTSTRAP_SEED); None with fewer than 2 clusters."""
+    sums = np.stack([c.sum(axis=0) for c in clusters])  # (C, K)
+    counts = np.array([len(c) for c in clusters], dtype=float)  # (C,)
+    mean = sums.sum(axis=0) / counts.sum()
+    if len(clusters) < 2:
+        return mean, None
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    idx = rng.integers(0, len(clusters), size=(BOOTSTRAP_RESAMPLES, len(clusters)))
+    boot = sums[idx].sum(axis=1) / counts[idx].sum(axis=1)[:, None]  # (B, K)
+    lo, hi = np.quantile(boot, [0.025, 0.975], axis=0)
+    return mean, (lo, hi)
+
+
 def markdown_table(result: dict) -> str:
+    """The metrics as Markdown: a table per group (per_level rows with their mAP), the mAP's
+    thresholds with units, and the ladder tables when present."""
     cols = ["n", "acc_pi6", "acc_pi18", "median_rot_err_deg", "median_add", "add_01d", "map"]
     lines = ["| group | " + " | ".join(cols) + " |", "| --- " * (len(cols) + 1) + "|"]
 
+    def f(v) -> str:
+        return "-" if v is None else f"{v:.3f}"
+
     def row(name, s):
-        cells = []
-        for c in cols:
-            v = s.get(c)
-            cells.append("-" if v is None else (str(v) if c == "n" else f"{v:.3f}"))
+        cells = [str(s.get(c)) if c == "n" else f(s.get(c)) for c in cols]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
 
     row("overall", result["overall"])
@@ -201,6 +408,37 @@ def markdown_table(result: dict) -> str:
         row(c, s)
     for lvl, s in result["per_level"].items():
         row(f"L{lvl}", s)
+    th = result.get("thresholds", {})
+    if th:
+        unit = th["map_add_unit"]
+        add = f"{th['map_add']:g} x the category diameter" if unit == "diameter" else (
+            f"{th['map_add']:g} {unit}")  # fmt: skip
+        per = ", ".join(f"{c} {v:.3g} {th['length_unit']}"
+                        for c, v in th["map_add_by_category"].items())  # fmt: skip
+        rot = th["map_rot"]
+        lines += ["", f"mAP: true positive at ADD < {add}" + (f" ({per})" if per else "")
+                  + f" and rotation error < {math.degrees(rot):.1f} deg ({rot:.4g} rad); "
+                  "per level: targets of other levels ignored."]  # fmt: skip
+    lad = result.get("ladder")
+    if lad:
+        names = list(ACC_THRESHOLDS)
+        lines += ["", "Occlusion ladders, paired (drop = acc(L) - acc(L+1) over the targets "
+                  f"present at both; {lad['interval']}, {lad['resamples']} resamples):", "",
+                  "| pair | n_pairs | ladders | " + " | ".join(f"drop {k} [95%]" for k in names)
+                  + " |", "| --- " * (3 + len(names)) + "|"]  # fmt: skip
+        for p in lad["pairs"]:
+            cells = []
+            for k in names:
+                ci = p[f"ci95_{k}"]
+                cells.append(f(p[f"drop_{k}"]) + (f" [{f(ci[0])}, {f(ci[1])}]" if ci else ""))
+            lines.append(f"| L{p['from']} -> L{p['to']} | {p['n_pairs']} | {p['n_ladders']} | "
+                         + " | ".join(cells) + " |")  # fmt: skip
+        lines += ["", "Paired accuracy per level (targets present at every level of their "
+                  "ladder):", "", "| level | n | ladders | " + " | ".join(names) + " |",
+                  "| --- " * (3 + len(names)) + "|"]  # fmt: skip
+        for lv, s in lad["levels"].items():
+            lines.append(f"| L{lv} | {s['n']} | {s['n_ladders']} | "
+                         + " | ".join(f(s[k]) for k in names) + " |")  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
@@ -241,7 +479,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", help="metrics JSON (a .md table and a .png plot are written beside)")
     ap.add_argument("--split", help="only this split")
     ap.add_argument("--rot-threshold", type=float, default=math.pi / 3, help="mAP, radians")
-    ap.add_argument("--add-threshold", type=float, default=5.0, help="mAP, dataset units")
+    ap.add_argument(
+        "--add-threshold",
+        default=DEFAULT_ADD_THRESHOLD,
+        metavar="0.1d|LENGTH",
+        help="mAP's ADD threshold: 0.1d = 0.1 x the category diameter (cuboid diagonal; the "
+        "default), or a plain number = a length in the dataset's unit (the old default: 5.0)",
+    )
     ap.add_argument("--trace", help="trace from c2f infer --trace: where answers were lost")
     args = ap.parse_args(argv)
     try:
@@ -249,13 +493,12 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(
                 f"--rot-threshold: expected radians in (0, pi], got {args.rot_threshold}"
             )
-        if not 0 < args.add_threshold < math.inf:
-            raise ValueError(f"--add-threshold: expected a number > 0, got {args.add_threshold}")
+        add_threshold = parse_add_threshold(args.add_threshold)
         if args.out:
             out = Path(args.out)
             for path in (out, out.with_suffix(".md"), out.with_suffix(".png")):
                 check_output_file(path, "--out")
-        result = evaluate(args.pred, args.gt, args.split, args.rot_threshold, args.add_threshold)
+        result = evaluate(args.pred, args.gt, args.split, args.rot_threshold, add_threshold)
         if args.trace:
             from infer import trace
 

@@ -9,9 +9,25 @@ matrix that is not a rotation, as bad input (`pose_defect`, tolerance ROTATION_T
 
 ADD: mean distance between the 26 cuboid keypoints moved by the two poses, in the dataset's
 length unit (not divided by object size). ADD-0.1d: ADD below 10% of the cuboid diameter.
+
+Symmetry (dataset.json's category `symmetry`, SYMMETRIES), about the object frame's z axis (up,
+through the origin at the cuboid centre; posecore/conventions.py): "none"; "z2", the object
+looks the same turned by pi about z (cam_from_obj and cam_from_obj Rz(pi) are one pose);
+"zinf", the same turned by any angle about z (a bottle). Both errors are then taken to the
+copy of the ground truth nearest to the prediction, so a pose moved by the symmetry scores 0:
+rotation error = min over S in the group of angle(R_pred, R_gt S), which for "zinf" is the
+angle between the two poses' z axes; ADD-S = min over S of ADD(T_pred, T_gt S), exact for "z2"
+(two copies); for "zinf", the copy Rz(theta) with theta the least-squares alignment of the
+keypoints (closed form: maximise sum_i q_i . Rz(theta) x_i, q_i the predicted points in the
+ground truth's object frame). This is BOP's "min over symmetries" kind of rule, not the
+closest-point ADD-S: on 26 sparse keypoints closest points would reward wrong poses.
+
 mAP: predictions sorted by confidence, each matched greedily to the unused ground truth of the
 same image with the lowest ADD; a true positive needs ADD < add_threshold and rotation error <
-rot_threshold; VOC all-point interpolated average precision.
+rot_threshold; VOC all-point interpolated average precision. A ground truth marked `ignore`
+(another occlusion level's, for per-level mAP) is matched like any other, but a prediction
+that passes on it is dropped (neither TP nor FP) and it is no positive to find; a prediction
+that fails the thresholds on its nearest ground truth, ignored or not, is a false positive.
 """
 
 from __future__ import annotations
@@ -28,6 +44,20 @@ from posecore.checks import as_array
 #: How far a predicted rotation may be from one (predictions are written as floats, possibly
 #: rounded or in float32): the largest entry of |R^T R - I| and |det R - 1| must not exceed it.
 ROTATION_TOLERANCE = 1e-3
+
+#: The symmetries a category may declare (dataset.json `symmetry`; see the module docstring).
+SYMMETRIES = ("none", "z2", "zinf")
+
+#: The rotations (S, 3, 3) of the discrete symmetry groups about the object's z axis.
+_GROUPS = {
+    "none": np.eye(3)[None],
+    "z2": np.stack([np.eye(3), np.diag([-1.0, -1.0, 1.0])]),
+}
+
+
+def _check_symmetry(symmetry: str) -> None:
+    if symmetry not in SYMMETRIES:
+        raise ValueError(f"symmetry: expected one of {SYMMETRIES}, got {symmetry!r}")
 
 
 def pose_defect(R, t=None, tol: float = ROTATION_TOLERANCE) -> str | None:
@@ -62,10 +92,12 @@ def _count_bad(a: np.ndarray) -> int:
     return int(np.count_nonzero(~np.isfinite(a)))
 
 
-def rotation_error(R_pred, R_gt) -> np.ndarray:
-    """Geodesic angle (radians, in [0, pi]) between rotations (*, 3, 3); NaN where R_pred is
-    not finite. Shapes broadcast; returns shape (*).
+def rotation_error(R_pred, R_gt, symmetry: str = "none") -> np.ndarray:
+    """Geodesic angle (radians, in [0, pi]) between rotations (*, 3, 3), modulo the category's
+    symmetry (module docstring; "zinf": the angle between the z axes); NaN where R_pred is not
+    finite. Shapes broadcast; returns shape (*).
     """
+    _check_symmetry(symmetry)
     R_pred = as_array(R_pred, "R_pred", ("...", 3, 3), finite=False)
     R_gt = as_array(R_gt, "R_gt", ("...", 3, 3))
     R_pred, R_gt = np.broadcast_arrays(R_pred, R_gt)
@@ -80,21 +112,47 @@ def rotation_error(R_pred, R_gt) -> np.ndarray:
         D = np.ones((U.shape[0], 3))
         D[:, 2] = np.sign(np.linalg.det(U @ Vt))
         Rn = (U * D[:, None, :]) @ Vt
-        out[ok] = np.minimum(Rotation.from_matrix(Rn).magnitude(), math.pi)
+        if symmetry == "zinf":  # angle between z and Rn z = between the poses' z axes
+            z = Rn[:, :, 2]
+            out[ok] = np.arctan2(np.linalg.norm(z[:, :2], axis=1), z[:, 2])
+        else:
+            angles = [Rotation.from_matrix(Rn @ S).magnitude() for S in _GROUPS[symmetry]]
+            out[ok] = np.minimum(np.min(angles, axis=0), math.pi)
     return out.reshape(batch)
 
 
-def add_error(cam_from_obj_pred, cam_from_obj_gt, keypoints) -> np.ndarray:
-    """ADD (*,): mean distance of keypoints (P, 3) moved by the two poses (*, 4, 4); NaN where
-    the prediction is not finite."""
+def add_error(cam_from_obj_pred, cam_from_obj_gt, keypoints, symmetry: str = "none") -> np.ndarray:
+    """ADD (*,), dataset length units: mean distance of keypoints (P, 3) moved by the two poses
+    (*, 4, 4); for a symmetric category ADD-S, the ADD to the ground truth's symmetric copy
+    nearest to the prediction (module docstring). NaN where the prediction is not finite."""
+    _check_symmetry(symmetry)
     Tp = as_array(cam_from_obj_pred, "cam_from_obj_pred", ("...", 4, 4), finite=False)
     Tg = as_array(cam_from_obj_gt, "cam_from_obj_gt", ("...", 4, 4))
     kp = as_array(keypoints, "keypoints", (None, 3))
     Tp, Tg = np.broadcast_arrays(Tp, Tg)
     Xp = np.einsum("...ij,pj->...pi", Tp[..., :3, :3], kp) + Tp[..., None, :3, 3]
-    Xg = np.einsum("...ij,pj->...pi", Tg[..., :3, :3], kp) + Tg[..., None, :3, 3]
-    with np.errstate(invalid="ignore"):
-        return np.linalg.norm(Xp - Xg, axis=-1).mean(axis=-1)
+    if symmetry == "zinf":
+        # Predicted points in the ground truth's object frame; theta maximises
+        # sum_i q_i . Rz(theta) x_i = A cos(theta) + B sin(theta) + const.
+        with np.errstate(invalid="ignore"):
+            q = np.einsum("...ji,...pj->...pi", Tg[..., :3, :3], Xp - Tg[..., None, :3, 3])
+            a = np.sum(q[..., 0] * kp[:, 0] + q[..., 1] * kp[:, 1], axis=-1)
+            b = np.sum(q[..., 1] * kp[:, 0] - q[..., 0] * kp[:, 1], axis=-1)
+        th = np.arctan2(b, a)
+        c, sn = np.cos(th), np.sin(th)
+        S = np.zeros(th.shape + (3, 3))
+        S[..., 0, 0], S[..., 0, 1], S[..., 1, 0], S[..., 1, 1] = c, -sn, sn, c
+        S[..., 2, 2] = 1.0
+        groups = [S]
+    else:
+        groups = list(_GROUPS[symmetry])
+    adds = []
+    for S in groups:
+        R = Tg[..., :3, :3] @ S
+        Xg = np.einsum("...ij,pj->...pi", R, kp) + Tg[..., None, :3, 3]
+        with np.errstate(invalid="ignore"):
+            adds.append(np.linalg.norm(Xp - Xg, axis=-1).mean(axis=-1))
+    return np.min(adds, axis=0)
 
 
 def accuracy(errors, threshold: float) -> float:
@@ -134,10 +192,12 @@ class Detection:
 
 @dataclass(frozen=True)
 class GroundTruth:
-    """One ground-truth object: image key and pose cam_from_obj (4, 4)."""
+    """One ground-truth object: image key and pose cam_from_obj (4, 4); `ignore`: neither a
+    positive to find nor a false positive to hit (module docstring)."""
 
     image: Hashable
     cam_from_obj: np.ndarray
+    ignore: bool = False
 
 
 def mean_average_precision(
@@ -146,14 +206,17 @@ def mean_average_precision(
     keypoints,
     rot_threshold: float = math.pi / 3,
     add_threshold: float = 5.0,
+    symmetry: str = "none",
 ) -> float:
     """AP of detections against ground truths of one category (see module docstring).
 
-    Returns NaN when there is no ground truth. Non-finite or NaN-scored detections rank last
-    and never match.
+    rot_threshold in radians, add_threshold in the keypoints' length unit; errors modulo
+    `symmetry`. Returns NaN when no ground truth is a positive (none, or all ignored).
+    Non-finite or NaN-scored detections rank last and never match.
     """
     kp = as_array(keypoints, "keypoints", (None, 3))
-    if not ground_truths:
+    n_pos = sum(not g.ignore for g in ground_truths)
+    if not n_pos:
         return float("nan")
     by_image: dict[Hashable, list[int]] = {}
     for j, g in enumerate(ground_truths):
@@ -162,26 +225,33 @@ def mean_average_precision(
     scores = np.array([d.score if math.isfinite(d.score) else -np.inf for d in detections])
     order = np.argsort(-scores, kind="stable")
     tp = np.zeros(len(detections))
+    kept = np.ones(len(detections), dtype=bool)  # False: dropped on an ignored ground truth
     for rank, i in enumerate(order):
         det = detections[i]
         cands = [j for j in by_image.get(det.image, []) if not used[j]]
         if not cands:
             continue
         gts = np.stack([ground_truths[j].cam_from_obj for j in cands])
-        add = add_error(np.broadcast_to(det.cam_from_obj, gts.shape), gts, kp)
+        add = add_error(np.broadcast_to(det.cam_from_obj, gts.shape), gts, kp, symmetry)
         rot = rotation_error(
-            np.broadcast_to(det.cam_from_obj[:3, :3], (len(cands), 3, 3)), gts[:, :3, :3]
+            np.broadcast_to(det.cam_from_obj[:3, :3], (len(cands), 3, 3)),
+            gts[:, :3, :3],
+            symmetry,
         )
         add = np.where(np.isnan(add), np.inf, add)
         best = int(np.argmin(add))
         if add[best] < add_threshold and rot[best] < rot_threshold:
             used[cands[best]] = True
-            tp[rank] = 1.0
-    ctp = np.cumsum(tp)
-    n = np.arange(1, len(detections) + 1)
-    if len(detections) == 0:
+            if ground_truths[cands[best]].ignore:
+                kept[rank] = False
+            else:
+                tp[rank] = 1.0
+    tp = tp[kept]
+    if len(tp) == 0:
         return 0.0
-    return voc_ap(ctp / len(ground_truths), ctp / n)
+    ctp = np.cumsum(tp)
+    n = np.arange(1, len(tp) + 1)
+    return voc_ap(ctp / n_pos, ctp / n)
 
 
 def summarize(rot_errors, add_errors, diameters) -> dict[str, float]:
