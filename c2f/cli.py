@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "augment": ("datasets.augment:main", "scale augmentation with texture padding"),
     "occlude": ("datasets.occlude_2d:main", "2D occlusion stress set (Occluded PASCAL3D+ way)"),
     "import": ("datasets.importers.cli:main", "import PASCAL3D+, ObjectNet3D, Occluded P3D+, BOP"),
+    "export": ("datasets.export_coco:main", "write a dataset's annotations as COCO (RLE masks)"),
     "train": ("train.cli:main", "train features and neural mesh models"),
     "infer": ("infer.cli:main", "coarse-to-fine 6D pose estimation on images"),
     "eval": ("infer.evaluate:main", "score predictions against a dataset"),

@@ -7,11 +7,15 @@ What is checked, per file (each problem is a `Defect` naming the file, relative 
   RecordError naming the file and field); models/models_info.json matches the PLY files and
   their bounds; every obj_id of a label is in dataset.json and its category agrees.
 * Per image: the rgb file exists and decodes; K is a pinhole matrix; depth (when present) has
-  the image size, finite values >= 0; poses are in front of the camera; a viewpoint in
+  the image size, finite values >= 0; a BOP depth PNG (depth/<im_id>.png, when present) is
+  16-bit single-channel of the image size and, times scene_camera.json's depth_scale, gives
+  the EXR's depth in millimetres within one depth_scale quantum (0 exactly where the EXR has
+  no depth); poses are in front of the camera; a viewpoint in
   scene_gt_c2f.json is the same pose as cam_R_m2c / cam_t_m2c (posecore.pascal3d, one K).
 * Masks: of the rgb's size; each visible mask inside its full mask; visible masks disjoint
   between the objects of an image; no mask file without an object.
-* Declared files: a depth EXR, full mask or visible mask that dataset.json's `files` declares
+* Declared files: a depth EXR, depth PNG, full mask or visible mask that dataset.json's
+  `files` declares
   (posecore.records.DatasetInfo.files) is required for every image / object: a missing one is
   a defect. Undeclared kinds (all of them for datasets written before `files` existed) are
   optional and checked where present; the summary says once, per kind, when a dataset has none
@@ -167,6 +171,7 @@ _bbox = records.bbox_of_mask
 #: What the summary calls each optional per-image file kind, and what it is counted over.
 _KIND_NAMES = {
     "depth": ("depth", "image(s)"),
+    "depth_png": ("BOP depth PNGs", "image(s)"),
     "mask": ("amodal masks", "object(s)"),
     "mask_visib": ("visible masks", "object(s)"),
 }
@@ -276,7 +281,7 @@ class _Checker:
     def _missing(self, path: Path, kind: str) -> None:
         """A file of `kind` that is not there: a defect where dataset.json declares the kind."""
         if self._required(kind):
-            what = "every image" if kind == "depth" else "every object"
+            what = "every image" if kind in ("depth", "depth_png") else "every object"
             self.defect(path, f"file not found (dataset.json declares {kind!r} for {what})")
 
     def _bins_from(self, value: Any) -> dict[int, tuple[float, float]]:
@@ -401,7 +406,7 @@ class _Checker:
             self.defect(cam_file, f"[{im}].cam_K: expected [[fx,0,cx],[0,fy,cy],[0,0,1]]")
             return
         if size is not None:
-            self._check_depth(scene, im, size)
+            self._check_depth(scene, im, size, fr.camera.depth_scale)
         H, W = (size[1], size[0]) if size else (None, None)
         owner = np.full((H, W), -1, dtype=np.int64) if size else None
         for gt_id, obj in enumerate(fr.objects):
@@ -448,22 +453,86 @@ class _Checker:
             self.defect(path, f"cannot decode image ({type(exc).__name__}: {exc})")
             return None
 
-    def _check_depth(self, scene: Path, im: int, size: tuple[int, int]) -> None:
+    def _check_depth(self, scene: Path, im: int, size: tuple[int, int], depth_scale: float) -> None:
         p = records.depth_path(scene, im)
         self.wanted["depth"] += 1
+        depth = None
         if not p.is_file():
             self._missing(p, "depth")
+        else:
+            self.found["depth"] += 1
+            try:
+                depth = records.read_depth(p)
+            except RecordError as exc:
+                self.record_error(exc, p)
+            else:
+                if depth.shape != (size[1], size[0]):
+                    self.defect(
+                        p, f"expected depth of shape {(size[1], size[0])}, got {depth.shape}"
+                    )
+                    depth = None
+                elif not np.all(np.isfinite(depth)) or np.any(depth < 0):
+                    self.defect(p, "expected finite depth >= 0 (0 = no surface)")
+                    depth = None
+        png = records.depth_png_path(scene, im)
+        # A PNG is looked for where it belongs: beside an EXR, or where declared (so a
+        # dataset without any depth gets one note, "no depth", not two).
+        if not (png.is_file() or p.is_file() or self._required("depth_png")):
             return
-        self.found["depth"] += 1
+        self.wanted["depth_png"] += 1
+        if not png.is_file():
+            self._missing(png, "depth_png")
+            return
+        self.found["depth_png"] += 1
         try:
-            depth = records.read_depth(p)
+            values = records.read_depth_png(png)
         except RecordError as exc:
-            self.record_error(exc, p)
+            self.record_error(exc, png)
             return
-        if depth.shape != (size[1], size[0]):
-            self.defect(p, f"expected depth of shape {(size[1], size[0])}, got {depth.shape}")
-        elif not np.all(np.isfinite(depth)) or np.any(depth < 0):
-            self.defect(p, "expected finite depth >= 0 (0 = no surface)")
+        if values.shape != (size[1], size[0]):
+            self.defect(png, f"expected depth of shape {(size[1], size[0])}, got {values.shape}")
+            return
+        if depth is not None:
+            self._compare_depth_png(scene, im, png, values, depth, depth_scale)
+
+    def _compare_depth_png(
+        self,
+        scene: Path,
+        im: int,
+        png: Path,
+        values: np.ndarray,
+        depth: np.ndarray,
+        depth_scale: float,
+    ) -> None:
+        """The PNG times depth_scale is the EXR's depth (mm) within one quantum; 0 exactly
+        where the EXR is 0."""
+        mm = depth.astype(np.float64) / METRES_PER_BOP_UNIT
+        decoded = values.astype(np.float64) * depth_scale
+        exr_name = records.depth_path(scene, im).name
+        where = f"scene_camera.json[{im}].depth_scale {depth_scale:g}"
+        holes = (values == 0) != (mm == 0)
+        if holes.any():
+            n = int(holes.sum())
+            self.defect(
+                png,
+                f"0 (no depth) at other pixels than {exr_name}: {n} pixel(s) differ",
+            )
+            return
+        err = np.abs(decoded - mm)
+        bad = err > depth_scale * (1 + 1e-6)
+        if bad.any():
+            recorded = records.depth_png_scale(png)
+            hint = (
+                f"; the PNG was written at depth_scale {recorded:g}"
+                if recorded is not None and recorded != depth_scale
+                else ""
+            )
+            self.defect(
+                png,
+                f"times {where} differs from {exr_name} by up to {float(err.max()):.4g} mm "
+                f"at {int(bad.sum())} pixel(s) (allowed: one quantum, {depth_scale:g} mm)"
+                f"{hint}",
+            )
 
     def _mask(self, path: Path, shape: tuple[int, int], kind: str) -> np.ndarray | None:
         self.wanted[kind] += 1

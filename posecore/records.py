@@ -4,12 +4,18 @@
     DATASET/models/obj_XXXXXX.ply, models_info.json   (BOP, millimetres)
     DATASET/<split>/<scene_id:06d>/
         rgb/<im_id:06d>.png|jpg, depth/<im_id:06d>.exr (float32 metres, planar Z, 0 = none)
+        depth/<im_id:06d>.png   (BOP: uint16, millimetres = value * depth_scale, 0 = none)
         mask/<im_id:06d>_<gt_id:06d>.png, mask_visib/<im_id:06d>_<gt_id:06d>.png   (0/255)
         scene_camera.json, scene_gt.json, scene_gt_info.json   (BOP)
         scene_gt_c2f.json                          (ours, per gt, see C2FInfo)
 
-dataset.json's optional `files` (DatasetInfo.files) declares which of rgb, depth, mask and
-mask_visib every image has; without it (older datasets) only the rgb is promised.
+dataset.json's optional `files` (DatasetInfo.files) declares which of rgb, depth, depth_png,
+mask and mask_visib every image has; without it (older datasets) only the rgb is promised.
+
+`write_depth` writes both depth files: the EXR and, beside it, BOP's 16-bit PNG with a
+per-image depth_scale (`depth_scale_for`) recorded in the PNG itself (a tEXt chunk, which
+BOP readers ignore); `write_scene_labels` writes that scale into scene_camera.json, so the
+PNG and its depth_scale always agree whatever CameraRecord.depth_scale the caller passed.
 
 In memory everything is in metres (code units); BOP's millimetres exist only in the files.
 Every write is atomic (temporary file in the same folder, then os.replace), and a whole scene
@@ -25,6 +31,7 @@ import math
 import os
 import shutil
 import tempfile
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +43,7 @@ import trimesh
 from scipy.spatial.distance import pdist
 
 from posecore.conventions import METRES_PER_BOP_UNIT
+from posecore.metrics import SYMMETRIES
 from posecore.pascal3d import Viewpoint
 
 SCHEMA_VERSION = 1
@@ -187,8 +195,128 @@ def read_mask(path: str | os.PathLike, shape: tuple[int, int] | None = None) -> 
     return m > 127
 
 
-def write_depth(path: str | os.PathLike, depth: np.ndarray) -> None:
-    """Write planar depth (H, W) in metres (0 = no surface) as a float32 EXR channel 'Z'."""
+#: BOP depth PNGs hold uint16 values: millimetres = value * depth_scale, 0 = no depth.
+DEPTH_PNG_MAX = 65535
+#: The finest depth_scale written (mm per PNG unit), BOP's finest (T-LESS, YCB-V, ...).
+MIN_DEPTH_SCALE = 0.1
+#: The PNG tEXt keyword under which write_depth_png records a PNG's depth_scale.
+DEPTH_SCALE_KEY = "c2f depth_scale"
+
+
+def depth_scale_for(depth: np.ndarray) -> float:
+    """The depth_scale (millimetres per PNG unit) of an image's BOP depth PNG: the smallest
+    of 0.1, 0.2, 0.5, 1, 2, 5, 10, ... at which its largest depth fits in 16 bits (0.1 up to
+    6.5 m, 0.2 to 13.1 m, 0.5 to 32.7 m, 1 to 65.5 m, 2 to 131 m, ...). `depth`: (H, W)
+    metres, finite, >= 0."""
+    depth = np.asarray(depth, dtype=np.float64)
+    if not np.all(np.isfinite(depth)):
+        raise ValueError("depth: expected finite values")
+    need = (float(depth.max()) if depth.size else 0.0) / METRES_PER_BOP_UNIT / DEPTH_PNG_MAX
+    exponent = math.floor(math.log10(MIN_DEPTH_SCALE))
+    while True:
+        for mantissa in (1, 2, 5):
+            scale = float(f"{mantissa}e{exponent}")  # the exact decimal, e.g. 0.2 not 0.2000..1
+            if scale >= MIN_DEPTH_SCALE and scale >= need:
+                return scale
+        exponent += 1
+
+
+def depth_png_values(depth: np.ndarray, depth_scale: float) -> np.ndarray:
+    """BOP depth PNG values (H, W) uint16 of planar depth (H, W) in metres: the nearest
+    integer to millimetres / depth_scale, at least 1 where there is a surface (so that 0
+    keeps meaning no depth), 0 where depth is 0. ValueError when a depth does not fit."""
+    if not (math.isfinite(depth_scale) and depth_scale > 0):
+        raise ValueError(f"depth_scale: expected a number > 0, got {depth_scale!r}")
+    mm = np.asarray(depth, dtype=np.float64) / METRES_PER_BOP_UNIT
+    values = np.where(mm > 0, np.maximum(np.rint(mm / depth_scale), 1.0), 0.0)
+    if values.size and values.max() > DEPTH_PNG_MAX:
+        raise ValueError(
+            f"depth: {mm.max():.6g} mm does not fit a 16-bit PNG at depth_scale {depth_scale}"
+        )
+    return values.astype(np.uint16)
+
+
+def _png_chunks(data: bytes) -> Iterator[tuple[bytes, bytes]]:
+    """(type, content) of each chunk of PNG bytes, up to the first IDAT (not included)."""
+    i = 8
+    while i + 8 <= len(data):
+        n = int.from_bytes(data[i : i + 4], "big")
+        kind = data[i + 4 : i + 8]
+        if kind in (b"IDAT", b"IEND"):
+            return
+        yield kind, data[i + 8 : i + 8 + n]
+        i += 12 + n
+
+
+def write_depth_png(
+    path: str | os.PathLike, depth: np.ndarray, depth_scale: float | None = None
+) -> float:
+    """Write planar depth (H, W) in metres (0 = no surface) as BOP's 16-bit depth PNG,
+    atomically: value = millimetres / depth_scale (depth_png_values). `depth_scale` None:
+    depth_scale_for(depth). The scale is also recorded in the PNG (a tEXt chunk
+    DEPTH_SCALE_KEY, read by depth_png_scale; image readers ignore it). Returns it."""
+    depth = np.asarray(depth, dtype=np.float32)
+    if depth.ndim != 2:
+        raise ValueError(f"depth: expected shape (H, W), got {depth.shape}")
+    if not np.all(np.isfinite(depth)) or np.any(depth < 0):
+        raise ValueError("depth: expected finite values >= 0 (0 = no surface)")
+    scale = depth_scale_for(depth) if depth_scale is None else float(depth_scale)
+    png = _encode(Path(path), depth_png_values(depth, scale))
+    # A tEXt chunk right after IHDR (the first chunk): keyword, NUL, text; CRC over type+data.
+    text = DEPTH_SCALE_KEY.encode("latin-1") + b"\0" + repr(scale).encode("ascii")
+    chunk = b"tEXt" + text
+    chunk = len(text).to_bytes(4, "big") + chunk + zlib.crc32(chunk).to_bytes(4, "big")
+    ihdr_end = 8 + 12 + int.from_bytes(png[8:12], "big")
+    atomic_write_bytes(path, png[:ihdr_end] + chunk + png[ihdr_end:])
+    return scale
+
+
+def depth_png_scale(path: str | os.PathLike) -> float | None:
+    """The depth_scale that write_depth_png recorded in a depth PNG; None when the file does
+    not exist or records none (a PNG written by another tool)."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4096)  # the chunk follows IHDR: within the first hundred bytes
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        raise RecordError(f"{path}: cannot read ({exc})") from exc
+    if not head.startswith(b"\x89PNG\r\n\x1a\n"):
+        return None
+    key = DEPTH_SCALE_KEY.encode("latin-1") + b"\0"
+    for kind, content in _png_chunks(head):
+        if kind == b"tEXt" and content.startswith(key):
+            try:
+                scale = float(content[len(key) :].decode("ascii"))
+            except (UnicodeDecodeError, ValueError):
+                return None
+            return scale if math.isfinite(scale) and scale > 0 else None
+    return None
+
+
+def read_depth_png(path: str | os.PathLike) -> np.ndarray:
+    """Read a BOP depth PNG's raw values (H, W) uint16 (millimetres = value * depth_scale of
+    the image in scene_camera.json; 0 = no depth); RecordError unless 16-bit single-channel."""
+    path = Path(path)
+    if not path.is_file():
+        raise RecordError(f"{path}: file not found")
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise RecordError(f"{path}: cannot decode depth PNG")
+    if img.dtype != np.uint16 or img.ndim != 2:
+        raise RecordError(
+            f"{path}: expected a 16-bit single-channel depth PNG (BOP), got {img.dtype} "
+            f"{'x'.join(str(n) for n in img.shape)}"
+        )
+    return img
+
+
+def write_depth(path: str | os.PathLike, depth: np.ndarray) -> float:
+    """Write planar depth (H, W) in metres (0 = no surface) twice: as a float32 EXR channel
+    'Z' at `path` (a .exr name, exact) and as BOP's 16-bit depth PNG beside it (the same name
+    with .png; write_depth_png at depth_scale_for(depth)). Returns the PNG's depth_scale,
+    which write_scene_labels writes into scene_camera.json for that image."""
     import OpenEXR  # local: only depth I/O needs it
 
     depth = np.asarray(depth, dtype=np.float32)
@@ -197,6 +325,8 @@ def write_depth(path: str | os.PathLike, depth: np.ndarray) -> None:
     if not np.all(np.isfinite(depth)) or np.any(depth < 0):
         raise ValueError("depth: expected finite values >= 0 (0 = no surface)")
     path = Path(path)
+    if path.suffix.lower() != ".exr":
+        raise ValueError(f"path: expected a .exr file name, got {path.name}")
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".exr", dir=path.parent)
     os.close(fd)
@@ -209,6 +339,7 @@ def write_depth(path: str | os.PathLike, depth: np.ndarray) -> None:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+    return write_depth_png(path.with_suffix(".png"), depth)
 
 
 def read_depth(path: str | os.PathLike) -> np.ndarray:
@@ -247,7 +378,7 @@ class CategoryInfo:
     cuboid_upper: list[float]
     up_axis: str = "+z"
     front_axis: str = "-y"
-    symmetry: str = "none"
+    symmetry: str = "none"  # one of posecore.metrics.SYMMETRIES ("none", "z2", "zinf")
 
 
 @dataclass
@@ -259,8 +390,9 @@ class ModelInfo:
 
 
 #: The per-image files a dataset can declare in dataset.json's `files`, in this order: the
-#: image, its depth EXR, and per object its full (amodal) and its visible mask.
-IMAGE_FILES = ("rgb", "depth", "mask", "mask_visib")
+#: image, its depth EXR, its BOP depth PNG, and per object its full (amodal) and its visible
+#: mask.
+IMAGE_FILES = ("rgb", "depth", "depth_png", "mask", "mask_visib")
 #: What an image with labels and both masks but no depth has (`files` of such datasets).
 RGB_AND_MASKS = ("rgb", "mask", "mask_visib")
 
@@ -270,7 +402,8 @@ class DatasetInfo:
     """The content of dataset.json.
 
     files: the per-image files that EVERY image of the dataset has (a subset of IMAGE_FILES,
-    in that order, with "rgb"): "depth" = depth/<im_id>.exr, "mask" / "mask_visib" = one mask
+    in that order, with "rgb"): "depth" = depth/<im_id>.exr, "depth_png" = depth/<im_id>.png
+    (BOP, uint16, scaled by scene_camera.json's depth_scale), "mask" / "mask_visib" = one mask
     per object of the image. A kind not listed may exist for some images or none. None = not
     declared (a dataset.json written before the field existed, or by a writer that does not
     say): only the rgb is promised, exactly as for `("rgb",)`. Written to dataset.json only
@@ -327,6 +460,8 @@ def write_dataset_info(root: str | os.PathLike, info: DatasetInfo) -> None:
         lo, hi = np.asarray(cat.cuboid_lower, float), np.asarray(cat.cuboid_upper, float)
         if lo.shape != (3,) or hi.shape != (3,) or np.any(hi <= lo):
             raise ValueError(f"categories[{name!r}]: expected cuboid_lower < cuboid_upper (3,)")
+        if cat.symmetry not in SYMMETRIES:
+            raise ValueError(f"categories[{name!r}].symmetry: expected one of {SYMMETRIES}")
     data = {
         "schema_version": info.schema_version,
         "name": info.name,
@@ -402,6 +537,9 @@ def read_dataset_info(root: str | os.PathLike) -> DatasetInfo:
             front_axis=c.get("front_axis", "-y"),
             symmetry=c.get("symmetry", "none"),
         )
+        if cats[name].symmetry not in SYMMETRIES:
+            sym = cats[name].symmetry
+            raise RecordError(f"{cw}.symmetry: expected one of {SYMMETRIES}, got {sym!r:.40}")
     models = {}
     for key, m in _field(data, "models", w, dict).items():
         mw = f"{w}.models.{key}"
@@ -435,7 +573,9 @@ def read_dataset_info(root: str | os.PathLike) -> DatasetInfo:
 
 @dataclass
 class CameraRecord:
-    """One image's camera. K (3, 3) in pixels; world_from_cam (4, 4) metres when known."""
+    """One image's camera. K (3, 3) in pixels; world_from_cam (4, 4) metres when known.
+    depth_scale: BOP's, millimetres per depth PNG unit (write_scene_labels replaces it by the
+    one a depth PNG written by write_depth records)."""
 
     K: np.ndarray
     depth_scale: float = 1.0
@@ -543,6 +683,11 @@ def depth_path(scene: Path, im_id: int) -> Path:
     return Path(scene) / "depth" / f"{int(im_id):06d}.exr"
 
 
+def depth_png_path(scene: Path, im_id: int) -> Path:
+    """BOP's 16-bit depth PNG of an image (written by write_depth beside the EXR)."""
+    return Path(scene) / "depth" / f"{int(im_id):06d}.png"
+
+
 def mask_path(scene: Path, im_id: int, gt_id: int, visible: bool = False) -> Path:
     sub = "mask_visib" if visible else "mask"
     return Path(scene) / sub / f"{int(im_id):06d}_{int(gt_id):06d}.png"
@@ -557,6 +702,10 @@ def write_scene_labels(scene: str | os.PathLike, frames: list[FrameRecord]) -> N
 
     Unlabelled objects (cam_from_obj None) are written to scene_gt.json without
     cam_R_m2c / cam_t_m2c; readers return them with cam_from_obj None.
+
+    depth_scale: an image whose depth/<im_id>.png in `scene` was written by write_depth (or
+    write_depth_png) gets the depth_scale recorded in that PNG, so that scene_camera.json
+    decodes it; other images get their CameraRecord.depth_scale.
     """
     scene = Path(scene)
     cams: dict[str, dict] = {}
@@ -567,9 +716,10 @@ def write_scene_labels(scene: str | os.PathLike, frames: list[FrameRecord]) -> N
     any_c2f = any(o.c2f is not None for f in frames for o in f.objects)
     for fr in frames:
         key = str(int(fr.im_id))
+        png_scale = depth_png_scale(depth_png_path(scene, fr.im_id))
         cam: dict[str, Any] = {
             "cam_K": _flt(fr.camera.K),
-            "depth_scale": float(fr.camera.depth_scale),
+            "depth_scale": float(fr.camera.depth_scale if png_scale is None else png_scale),
         }
         if fr.camera.world_from_cam is not None:
             cam_from_world = np.linalg.inv(fr.camera.world_from_cam)
@@ -672,7 +822,10 @@ def read_scene_labels(scene: str | os.PathLike) -> list[FrameRecord]:
             world_from_cam = np.eye(4)
             world_from_cam[:3, :3] = R.T
             world_from_cam[:3, 3] = -R.T @ t
-        camera = CameraRecord(K, float(c.get("depth_scale", 1.0)), world_from_cam)
+        depth_scale = _opt_number(c, "depth_scale", cw)
+        if depth_scale is not None and depth_scale <= 0:
+            raise RecordError(f"{cw}.depth_scale: expected a number > 0, got {depth_scale}")
+        camera = CameraRecord(K, 1.0 if depth_scale is None else depth_scale, world_from_cam)
         if key not in gts:
             raise RecordError(f"{gt_path}[{key}]: missing (scene_camera.json has this image)")
         objs_json = gts[key]

@@ -13,7 +13,11 @@ ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 FLAG = re.compile(r"--[A-Za-z][\w-]*(?:\.[A-Za-z_][\w]*)*")
 #: subcommands whose first argument picks a kind with flags of its own
-KINDS = {"import": ("pascal3d", "objectnet3d", "occluded-pascal3d", "bop"), "viz": ("landscape",)}
+KINDS = {
+    "import": ("pascal3d", "objectnet3d", "occluded-pascal3d", "bop"),
+    "viz": ("landscape",),
+    "export": ("coco",),
+}
 
 
 def _commands() -> list[str]:

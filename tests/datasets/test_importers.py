@@ -362,7 +362,10 @@ def test_bop_round_trip(sources, imported):
     scene = records.scene_dir(out, "test", 3)  # scene ids kept
     (fr,) = records.read_scene_labels(scene)
     np.testing.assert_allclose(fr.camera.K, F.BOP_K)
-    assert fr.camera.depth_scale == 1.0
+    # the EXR is metres; the BOP depth PNG written beside it has its own scale (the source's
+    # 0.1 mm here), which scene_camera.json states
+    png = records.depth_png_path(scene, 0)
+    assert fr.camera.depth_scale == records.depth_png_scale(png) == 0.1
     for gt_id, (obj, obj_id) in enumerate(zip(fr.objects, (1, 2), strict=True)):
         assert obj.obj_id == obj_id
         np.testing.assert_allclose(obj.cam_from_obj, exp["poses"][obj_id], atol=1e-12)
@@ -379,6 +382,7 @@ def test_bop_round_trip(sources, imported):
     assert other.occ_ratio == pytest.approx(want)
     depth = records.read_depth(records.depth_path(scene, 0))
     np.testing.assert_allclose(depth, exp["depth"] * 0.1 * 1e-3, rtol=1e-6)  # depth_scale, mm
+    np.testing.assert_array_equal(records.read_depth_png(png), exp["depth"])  # as in the source
     src_rgb = src / "test" / "000003" / "rgb" / "000000.png"
     assert records.find_rgb(scene, 0).read_bytes() == src_rgb.read_bytes()
 
