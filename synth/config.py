@@ -60,6 +60,13 @@ class SynthConfig:
     samples: int = option(16, "Cycles samples per pixel of the RGB pass")
     denoise: bool = option(False, "OIDN denoising of the RGB pass (about +2.3 s at 16 spp, VGA)")
     categories: list[str] = option(["car"], "categories of target objects")
+    layout: Literal["physical", "stress"] = option(
+        "physical",
+        "physical: every object stands on the ground in a resting pose (category shapes "
+        "upright, generic ones on a stable face), occluders on the ground between camera and "
+        "target, no two meshes interpenetrating; stress: occluders float on the camera ray at "
+        "any turn (easier to reach high levels)",
+    )
     meshes: str | None = option(
         None, "folder of user meshes (<root>/<category>/*.obj|ply|glb|off); null: built-in shapes"
     )

@@ -9,11 +9,14 @@ the target's full mask reaches the goal; one exact label pass then verifies it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import cv2
 import numpy as np
+import trimesh
 
 from posecore import se3
 
@@ -95,20 +98,35 @@ class Placement:
     offset: float
     size: float
     rotvec: tuple[float, float, float]
+    #: physical layouts: which resting pose (a share in [0, 1) of the mesh's stable poses) and
+    #: the turn about world z (radians) of an occluder standing on the ground
+    rest: float = 0.0
+    yaw: float = 0.0
+
+    def with_offset(self, offset: float) -> Placement:
+        return dataclasses.replace(self, offset=float(offset))
 
 
-def random_placement(rng: np.random.Generator, upright: bool) -> Placement:
+#: depth fractions (lam) of a random placement: floating occluders anywhere between camera and
+#: target; occluders standing on the ground near the target, where a camera looking down on
+#: the scene sees them in front of it (midway they would project below it)
+LAM_RANGE = {"stress": (0.35, 0.75), "physical": (0.7, 0.95)}
+
+
+def random_placement(rng: np.random.Generator, upright: bool, layout: str = "stress") -> Placement:
     """A random placement; `upright` occluders (category shapes) only turn about world z."""
     if upright:
         rotvec = (0.0, 0.0, float(rng.uniform(-math.pi, math.pi)))
     else:
         rotvec = tuple(float(x) for x in se3.matrix_to_axis_angle(se3.random_rotation(rng)))
     return Placement(
-        lam=float(rng.uniform(0.35, 0.75)),
+        lam=float(rng.uniform(*LAM_RANGE[layout])),
         phi=float(rng.uniform(0, 2 * math.pi)),
         offset=0.0,
         size=float(rng.uniform(0.6, 1.1)),
         rotvec=rotvec,
+        rest=float(rng.uniform()),
+        yaw=float(rng.uniform(-math.pi, math.pi)),
     )
 
 
@@ -139,6 +157,82 @@ def occluder_pose(
     scale = placement.size * r_at / mesh_radius
     R = se3.axis_angle_to_matrix(np.asarray(placement.rotvec))
     return se3.make_transform(R, centre), float(scale)
+
+
+def rest_rotations(vertices: np.ndarray, faces: np.ndarray, key: str) -> tuple[np.ndarray, ...]:
+    """The rotations (3, 3) that set a mesh on a horizontal plane in one of its stable resting
+    poses (trimesh.poses.compute_stable_poses: faces of the convex hull under which the centre
+    of mass falls), most probable first; cached per `key` (the mesh source)."""
+    return _rest_rotations(key, vertices.tobytes(), faces.tobytes(), vertices.shape, faces.shape)
+
+
+@lru_cache(maxsize=256)
+def _rest_rotations(key, v_bytes, f_bytes, v_shape, f_shape) -> tuple[np.ndarray, ...]:
+    del key  # the cache key; the bytes below are the mesh itself
+    v = np.frombuffer(v_bytes, np.float64).reshape(v_shape)
+    f = np.frombuffer(f_bytes, np.int64).reshape(f_shape)
+    mesh = trimesh.Trimesh(v, f, process=False)
+    transforms, _probs = trimesh.poses.compute_stable_poses(mesh.convex_hull)
+    rots = tuple(np.asarray(T[:3, :3], float) for T in transforms)
+    return rots or (np.eye(3),)
+
+
+def ground_pose(
+    placement: Placement,
+    world_from_cam: np.ndarray,
+    target_centre: np.ndarray,
+    target_radius: float,
+    vertices: np.ndarray,
+    mesh_radius: float,
+    rest: np.ndarray,
+    target_footprint: float = 0.0,
+) -> tuple[np.ndarray, float]:
+    """(world_from_obj (4, 4), mesh scale) of an occluder standing on the ground (z = 0).
+
+    Physical layouts: the occluder rests on the ground in the resting rotation `rest` (3, 3),
+    turned by placement.yaw about world z; its bounding-box centre stands over the ground
+    point lam of the way from the camera's foot to the target's foot, moved sideways
+    (horizontally, to the side cos(phi) points at) by offset * lam * r_t; its size is as in
+    `occluder_pose` (at lam its image is about `size` times the target's). lam is lowered
+    until the occluder's footprint circle clears the target's (`target_footprint`, metres,
+    about the target centre), so the two never interpenetrate. vertices (N, 3): the mesh in
+    its own frame (metres at scale 1).
+    """
+    cam_ground = np.array([world_from_cam[0, 3], world_from_cam[1, 3], 0.0])
+    target_ground = np.array([target_centre[0], target_centre[1], 0.0])
+    ray = target_ground - cam_ground
+    dist = max(float(np.linalg.norm(ray)), 1e-9)
+    n = ray / dist
+    side = np.array([-n[1], n[0], 0.0]) * (1.0 if math.cos(placement.phi) >= 0 else -1.0)
+    R = se3.rotation_about("z", placement.yaw) @ rest
+    turned = vertices @ R.T
+    flat = turned[:, :2] - (turned[:, :2].min(axis=0) + turned[:, :2].max(axis=0)) / 2
+    flat_radius = float(np.linalg.norm(flat, axis=1).max())  # footprint circle at scale 1
+    lam = float(np.clip(placement.lam, 0.1, 0.98))
+    for _ in range(2):  # lam only falls, and the scale with it: the clearance only grows
+        scale = placement.size * lam * target_radius / mesh_radius
+        # the footprint circles of occluder and target stay apart (no interpenetration)
+        room = (dist - target_footprint - 1.05 * flat_radius * scale) / dist
+        lam = float(min(lam, max(room, 0.1)))
+    r_at = lam * target_radius
+    scale = placement.size * r_at / mesh_radius
+    pts = turned * scale
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    foot = cam_ground + lam * ray + placement.offset * r_at * side
+    t = np.array([foot[0] - (lo[0] + hi[0]) / 2, foot[1] - (lo[1] + hi[1]) / 2, -lo[2]])
+    return se3.make_transform(R, t), float(scale)
+
+
+def colliding_pairs(objects: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]) -> set:
+    """Pairs of names of objects whose meshes interpenetrate (trimesh's CollisionManager on
+    FCL). objects: (name, vertices (N, 3) already scaled, faces (F, 3), world_from_obj (4, 4)).
+    Touching at a point or face counts only where FCL reports contact, so objects standing on
+    the ground are never tested against it (the ground is not an object here)."""
+    manager = trimesh.collision.CollisionManager()
+    for name, v, f, T in objects:
+        manager.add_object(name, trimesh.Trimesh(v, f, process=False), transform=np.asarray(T))
+    hit, names = manager.in_collision_internal(return_names=True)
+    return set(names) if hit else set()
 
 
 def bisect_offset(coverage, goal: float, hi: float, iters: int = 12) -> float:

@@ -4,8 +4,10 @@ SceneSpec. bpy-free; every scene can be regenerated alone from its seed.
 Random streams: the layout's (targets, camera, lights, world, materials) and one per occluder
 set (`_occluders`: per target and requested level), so the levels of one seed differ only in
 their occluders; an occlusion ladder (`ladder_levels`) is a scene with one occluder set per
-image. Layout: the targets stand on the ground (z = 0) side by side across the camera's view (so that
-they rarely hide each other unless asked to), each turned to a random yaw; the camera looks at
+image.
+
+Layout: the targets stand on the ground (z = 0) side by side across the camera's view (so
+that they rarely hide each other unless asked to), each turned to a random yaw; the camera looks at
 the group from a random azimuth and an elevation within the config's and the template's range,
 at the distance that gives the requested apparent size. Occluders aimed at a target start on
 the ray from the camera to it; their final offsets are searched by the renderer
@@ -418,7 +420,7 @@ def sample_scene(
         denoise=cfg.denoise, cycles_seed=int(rng.integers(2**31)),
         truncation_margin=cfg.truncation_margin, textures=cfg.textures,
         max_tries=cfg.occlusion.max_tries, bins=dict(cfg.occlusion.bins), backdrop=backdrop,
-        ladder=ladder,
+        ladder=ladder, layout=cfg.layout,
     )  # fmt: skip
 
 

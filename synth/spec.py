@@ -157,6 +157,9 @@ class SceneSpec:
     bins: dict[int, tuple[float, float]] = field(default_factory=dict)
     #: a photo behind the scene (None: the template and HDRI alone)
     backdrop: BackdropSpec | None = None
+    #: "stress": occluders float on the camera ray at any turn; "physical": every object stands
+    #: on the ground (z = 0) in a resting pose and no two meshes interpenetrate
+    layout: str = "stress"
     #: an occlusion ladder: the requested level of every target in each image (image im_id =
     #: index), all else fixed; None: one image, the targets' own `level`s
     ladder: list[int] | None = None

@@ -3,6 +3,7 @@ name: c2f-synth-default
 resolution: [640, 480]
 samples: 16
 categories: [car]
+layout: physical  # objects on the ground, resting, no interpenetration
 targets_per_scene: [1, 3]
 template: studio
 occlusion:

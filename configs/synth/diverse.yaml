@@ -11,6 +11,7 @@ name: c2f-diverse
 resolution: [320, 240]
 samples: 8
 categories: [car]
+layout: stress  # occluders float on the camera ray (the physical default reaches L3 less often)
 instances_per_category: 200  # about 4 s to build, in the parent and in each worker at its start
 car_variants: [sedan, hatchback, coupe, suv, pickup]
 targets_per_scene: [1, 2]

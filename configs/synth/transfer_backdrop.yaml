@@ -5,6 +5,7 @@ name: c2f-transfer-backdrop
 resolution: [320, 240]
 samples: 8
 categories: [car]
+layout: stress  # occluders float on the camera ray (the physical default reaches L3 less often)
 instances_per_category: 8
 targets_per_scene: [1, 2]
 apparent_size: [0.3, 0.6]

@@ -5,6 +5,7 @@ name: c2f-transfer-shapes
 resolution: [320, 240]
 samples: 8
 categories: [car]
+layout: stress  # occluders float on the camera ray (the physical default reaches L3 less often)
 instances_per_category: 8
 car_variants: [van, sports]
 targets_per_scene: [1, 2]

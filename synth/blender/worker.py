@@ -9,6 +9,7 @@ RGB pass; labels written in the dataset format (posecore.records) inside a scene
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import tempfile
@@ -26,10 +27,13 @@ from synth.blender import scene as bscene
 from synth.occluder_placement import (
     Placement,
     bisect_offset,
+    colliding_pairs,
+    ground_pose,
     hull_mask,
     measure,
     occluder_pose,
     random_placement,
+    rest_rotations,
 )
 from synth.pool import build_mesh
 from synth.spec import ObjectSpec, SceneResult, SceneSpec
@@ -48,6 +52,15 @@ def _mesh_centre_radius(obj: ObjectSpec) -> tuple[np.ndarray, float]:
     lo, hi = built.vertices.min(0), built.vertices.max(0)
     centre = (lo + hi) / 2
     return centre, float(np.linalg.norm(built.vertices - centre, axis=1).max())
+
+
+def _footprint_radius(obj: ObjectSpec) -> float:
+    """Radius (metres) of the object's footprint circle on the ground about its mesh centre."""
+    built = build_mesh(obj.source)
+    centre, _ = _mesh_centre_radius(obj)
+    R = np.asarray(obj.world_from_obj)[:3, :3]
+    flat = ((built.vertices - centre) * obj.scale @ R.T)[:, :2]
+    return float(np.linalg.norm(flat, axis=1).max())
 
 
 class SceneRenderer:
@@ -126,16 +139,29 @@ class SceneRenderer:
         T_target = np.asarray(target.world_from_obj)
         world_centre = se3.transform_points(T_target, t_centre[None])[0]
         o_centre, o_radius = _mesh_centre_radius(occ)
-        # Keep the occluder clear of the camera and of the target (bounding spheres).
         D = float(np.linalg.norm(world_centre - self.world_from_cam[:3, 3]))
-        lam_max = (D - 1.2 * t_radius) / (D + 1.2 * placement.size * t_radius)
-        lam = float(np.clip(placement.lam, 0.1, max(0.1, lam_max)))
-        p = Placement(lam, placement.phi, placement.offset, placement.size, placement.rotvec)
-        world_from_centre, scale = occluder_pose(
-            p, self.world_from_cam, world_centre, t_radius, o_radius
-        )
-        # The mesh's bounding-box centre is at o_centre in its own frame: shift it there.
-        world_from_obj = world_from_centre @ se3.make_transform(np.eye(3), -o_centre * scale)
+        if self.spec.layout == "physical":
+            # On the ground in front of the target, clear of its footprint; other occluders
+            # are kept clear by the search (collisions).
+            built = build_mesh(occ.source)
+            rests = rest_rotations(
+                built.vertices, built.faces, repr(occ.source)
+            ) if occ.category == "generic" else (np.eye(3),)  # fmt: skip
+            rest = rests[int(placement.rest * len(rests)) % len(rests)]
+            world_from_obj, scale = ground_pose(
+                placement, self.world_from_cam, world_centre, t_radius, built.vertices,
+                o_radius, rest, _footprint_radius(target),
+            )  # fmt: skip
+        else:
+            # Keep the occluder clear of the camera and of the target (bounding spheres).
+            lam_max = (D - 1.2 * t_radius) / (D + 1.2 * placement.size * t_radius)
+            lam = float(np.clip(placement.lam, 0.1, max(0.1, lam_max)))
+            p = dataclasses.replace(placement, lam=lam)
+            world_from_centre, scale = occluder_pose(
+                p, self.world_from_cam, world_centre, t_radius, o_radius
+            )
+            # The mesh's bounding-box centre is at o_centre in its own frame: shift it there.
+            world_from_obj = world_from_centre @ se3.make_transform(np.eye(3), -o_centre * scale)
         occ.world_from_obj = world_from_obj.tolist()
         occ.scale = scale
         bscene.set_object_pose(self.objs[occ.gt_id], world_from_obj, scale)
@@ -160,15 +186,35 @@ class SceneRenderer:
             share = goal * (k + 1) / len(occs)
             base = placements[occ.gt_id]
 
-            def coverage(offset, occ=occ, base=base, covered=covered):
-                p = Placement(base.lam, base.phi, offset, base.size, base.rotvec)
+            def cover(p, occ=occ, covered=covered):
                 self.place(occ, p)
                 return ((covered | self.occluder_hull(occ)) & full).sum() / n_full
 
+            # Even centred on the target the occluder covers too little (by the hull
+            # estimate): grow it, up to MAX_OCCLUDER_SIZE.
+            while base.size < MAX_OCCLUDER_SIZE and cover(base.with_offset(0.0)) < share:
+                base = dataclasses.replace(base, size=min(MAX_OCCLUDER_SIZE, base.size * 1.25))
+
+            def coverage(offset, occ=occ, base=base):
+                return cover(base.with_offset(offset))
+
             best = bisect_offset(coverage, share, hi=2.5 + base.size)
-            placements[occ.gt_id] = Placement(base.lam, base.phi, best, base.size, base.rotvec)
+            placements[occ.gt_id] = base.with_offset(best)
             self.place(occ, placements[occ.gt_id])
             covered |= self.occluder_hull(occ)
+
+    def collisions(self, objects: list[ObjectSpec]) -> set[int]:
+        """gt_ids of the occluders to move so that no two meshes among `objects`
+        interpenetrate: of each colliding pair, the occluder (the later one of two)."""
+        items = []
+        for o in objects:
+            built = build_mesh(o.source)
+            items.append((str(o.gt_id), built.vertices * o.scale, built.faces, o.world_from_obj))
+        move = set()
+        for pair in colliding_pairs(items):
+            a, b = sorted(int(name) for name in pair)
+            move.add(b if self.by_gt[b].role == "occluder" else a)
+        return move
 
     def show_image(self, image: int) -> None:
         """Show the objects of one image of the scene (a ladder's occluders of other images
@@ -193,11 +239,15 @@ class ImageLabels:
 
 #: fresh occluder placements (new directions, sizes and turns) tried for one image before its
 #: scene attempt is given up; each round has spec.max_tries exact label passes
-PLACEMENT_ROUNDS = 3
+PLACEMENT_ROUNDS = 5
 #: the highest estimated cover the search aims at, and the largest occluder size (Placement.
 #: size, times the target's radius) it grows occluders to when even that cover falls short
-MAX_GOAL = 0.95
+MAX_GOAL = 1.0
 MAX_OCCLUDER_SIZE = 2.5
+#: physical layouts: an occluder that interpenetrates another object moves this share of the
+#: way towards the camera (its lam is multiplied by it)
+COLLISION_STEP = 0.85
+COLLISION_STEPS = 10
 
 
 def _occlude_image(r: SceneRenderer, image: int, full_t, totals_t) -> ImageLabels | None:
@@ -221,14 +271,11 @@ def _occlude_image(r: SceneRenderer, image: int, full_t, totals_t) -> ImageLabel
     lp = None
     for _round in range(PLACEMENT_ROUNDS):
         placements = {
-            o.gt_id: random_placement(rng, upright=o.category != "generic") for o in occluders
+            o.gt_id: random_placement(rng, o.category != "generic", spec.layout) for o in occluders
         }
         for o in occluders:  # uncontrolled occluders: a random offset, sometimes clear
             if requested[o.aimed_at] is None:
-                p = placements[o.gt_id]
-                placements[o.gt_id] = Placement(
-                    p.lam, p.phi, float(rng.uniform(0, 3)), p.size, p.rotvec
-                )
+                placements[o.gt_id] = placements[o.gt_id].with_offset(rng.uniform(0, 3))
                 r.place(o, placements[o.gt_id])
         lp = _search_levels(
             r, targets, occluders, requested, wanted, placements, full_t, totals_t, rng
@@ -246,6 +293,20 @@ def _occlude_image(r: SceneRenderer, image: int, full_t, totals_t) -> ImageLabel
     return ImageLabels(image, targets + occluders, lp, full, totals, stats)
 
 
+def _separate(r: SceneRenderer, objects: list[ObjectSpec], placements) -> bool:
+    """Step occluders that interpenetrate another object towards the camera until no two
+    meshes do (at most COLLISION_STEPS steps); whether that was reached."""
+    for _ in range(COLLISION_STEPS):
+        hit = r.collisions(objects)
+        if not hit:
+            return True
+        for gid in hit:
+            p = placements[gid]
+            placements[gid] = dataclasses.replace(p, lam=p.lam * COLLISION_STEP)
+            r.place(r.by_gt[gid], placements[gid])
+    return not r.collisions(objects)
+
+
 def _search_levels(
     r: SceneRenderer, targets, occluders, requested, wanted, placements, full_t, totals_t, rng
 ) -> passes.LabelPass | None:
@@ -258,6 +319,8 @@ def _search_levels(
         for gid, goal in goals.items():
             aimed = [o for o in occluders if o.aimed_at == gid]
             r.search(gid, aimed, full_t[gid], goal, placements, rng)
+        if spec.layout == "physical" and not _separate(r, targets + occluders, placements):
+            return None
         lp = r.label_pass()
         stats = measure(lp.id_map, full_t, totals_t)
         ok = True
@@ -270,16 +333,15 @@ def _search_levels(
                 ok = False
                 if o.gt_id not in goals:
                     continue
-                if goals[o.gt_id] >= MAX_GOAL and s.occ_ratio < wanted[o.gt_id]:
-                    # Too little cover with the occluders as far in as the search goes (small
-                    # or see-through ones, such as chairs): make them bigger.
+                if goals[o.gt_id] >= wanted[o.gt_id] + 0.15 and s.occ_ratio < wanted[o.gt_id]:
+                    # Too little cover although the search already aims well beyond the goal
+                    # (the hull over-estimates see-through occluders, such as chairs, and
+                    # ground-standing ones reach only so high): make them bigger.
                     for occ in occluders:
                         if occ.aimed_at == o.gt_id:
                             p = placements[occ.gt_id]
                             size = min(MAX_OCCLUDER_SIZE, p.size * 1.3)
-                            placements[occ.gt_id] = Placement(
-                                p.lam, p.phi, p.offset, size, p.rotvec
-                            )
+                            placements[occ.gt_id] = dataclasses.replace(p, size=size)
                 # Secant-like correction of the estimate's bias, kept inside [0, MAX_GOAL].
                 goals[o.gt_id] = float(
                     np.clip(goals[o.gt_id] + wanted[o.gt_id] - s.occ_ratio, 0.0, MAX_GOAL)
@@ -464,7 +526,7 @@ def render_bare(
         for o in spec.objects:
             if o.role == "occluder":
                 p = random_placement(rng, upright=o.category != "generic")
-                r.place(o, Placement(p.lam, p.phi, float(rng.uniform(0, 1.5)), p.size, p.rotvec))
+                r.place(o, p.with_offset(rng.uniform(0, 1.5)))
         passes.render_rgb(
             rgb_file, r.K, r.W, r.H, r.world_from_cam, spec.samples, spec.denoise,
             spec.cycles_seed, image_format,

@@ -82,6 +82,7 @@ def _digest_without_new_fields(specs) -> str:
         d = _plain(s)
         assert d.pop("backdrop") is None
         assert d.pop("ladder") is None
+        assert d.pop("layout") == "stress"
         for o in d["objects"]:
             assert o.pop("body") is None
             assert o.pop("image") is None

@@ -87,17 +87,24 @@ def test_labels_reproduce_masks_and_depth(dataset):
             on = visib & proj
             err = np.abs(frag.zbuf[0].numpy()[on] - depth[on])
             # Cycles samples within its 0.01 px minimum filter: on steep surfaces that moves the
-            # depth by up to a few mm; on typical pixels it is exact to float32.
-            assert np.median(err) < 1e-4 and np.percentile(err, 95) < 1e-3, (scene, gt_id)
+            # depth by up to a few mm; on typical pixels it is exact to float32. The bounds grow
+            # with the pixel's footprint (depth / f metres): a far, small target's visible rest
+            # may be all steep surface.
+            footprint = float(np.median(depth[on])) / float(frame.camera.K[0][0])
+            med, p95 = max(1e-4, 0.005 * footprint), max(1e-3, 0.05 * footprint)
+            assert np.median(err) < med and np.percentile(err, 95) < p95, (scene, gt_id)
             # gt_info counts and ratios follow the masks
             assert obj.info.px_count_all == int(full.sum())
             assert obj.info.px_count_visib == int(visib.sum())
             n = full.sum()
             assert obj.c2f.occ_ratio == pytest.approx((n - visib.sum()) / n)
             # occluded pixels are covered by listed objects (template surfaces such as the
-            # ground, index 0, are not listed; they hide almost nothing)
+            # ground, index 0, are not listed; they hide almost nothing of a target, while a
+            # floating occluder of the stress layout may reach below the ground)
             hidden = n - visib.sum()
-            assert 0.98 * hidden - 2 <= sum(obj.c2f.occluders.values()) <= hidden
+            assert sum(obj.c2f.occluders.values()) <= hidden
+            if obj.c2f.role == "target":
+                assert 0.98 * hidden - 2 <= sum(obj.c2f.occluders.values())
             # the viewpoint is a lossless view of (R, t, K)
             back = pascal3d.to_cam_from_obj(obj.c2f.viewpoint, frame.camera.K)
             np.testing.assert_allclose(back, T, atol=1e-6)

@@ -1,0 +1,124 @@
+"""Physical layouts (`layout: physical`): every object stands on the ground in a resting pose
+and no two meshes interpenetrate.
+
+bpy-free: known values of the ground pose (lowest point at z = 0, footprint clear of the
+target's), the resting rotations (a box rests on each of its 6 faces), the collision test.
+bpy: every object of rendered physical scenes (single level and ladders) touches the ground
+and no two of them interpenetrate, checked from the dataset files alone (models, poses,
+scale) with trimesh's collision manager.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from posecore import records, se3
+from synth.occluder_placement import (
+    Placement,
+    colliding_pairs,
+    ground_pose,
+    rest_rotations,
+)
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY = ROOT / "configs" / "synth" / "tiny.yaml"
+
+
+def _box(extents=(1.0, 0.6, 0.4)):
+    m = trimesh.creation.box(extents=extents)
+    return np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)
+
+
+def test_box_rests_on_each_face():
+    v, f = _box()
+    rots = rest_rotations(v, f, "box-test")
+    assert len(rots) == 6
+    heights = set()
+    for R in rots:
+        assert np.allclose(R.T @ R, np.eye(3), atol=1e-9) and np.isclose(np.linalg.det(R), 1)
+        z = (v @ R.T)[:, 2]
+        heights.add(round(float(z.max() - z.min()), 6))
+        # a face down: four corners share the lowest height
+        assert np.sum(np.isclose(z, z.min(), atol=1e-9)) == 4
+    assert heights == {1.0, 0.6, 0.4}
+
+
+@pytest.mark.parametrize("lam,offset,yaw", [(0.8, 0.0, 0.0), (0.9, 0.7, 1.1), (0.5, 1.5, -2.0)])
+def test_ground_pose_stands_on_the_ground_clear_of_the_target(lam, offset, yaw):
+    v, _ = _box()
+    cam = se3.look_at(np.array([-10.0, 0.0, 3.0]), np.array([0.0, 0.0, 0.7]), up=(0, 0, 1))
+    target_centre, target_radius, footprint = np.array([0.0, 0.0, 0.7]), 2.3, 2.2
+    mesh_radius = float(np.linalg.norm(v, axis=1).max())
+    p = Placement(lam, 0.3, offset, 1.0, (0.0, 0.0, 0.0), rest=0.0, yaw=yaw)
+    T, scale = ground_pose(
+        p, cam, target_centre, target_radius, v, mesh_radius, np.eye(3), footprint
+    )
+    world = se3.transform_points(T, v * scale)
+    assert math.isclose(world[:, 2].min(), 0.0, abs_tol=1e-9)
+    centre = (world.min(0) + world.max(0)) / 2
+    flat = np.linalg.norm(world[:, :2] - centre[:2], axis=1).max()
+    assert np.linalg.norm(centre[:2] - target_centre[:2]) >= footprint + flat - 1e-9
+    assert centre[0] < 0  # between camera (x = -10) and target (x = 0)
+    assert np.allclose(T[:3, :3], se3.rotation_about("z", yaw))
+
+
+def test_colliding_pairs_known_values():
+    v, f = _box((1.0, 1.0, 1.0))
+    at = lambda x: se3.make_transform(np.eye(3), [x, 0.0, 0.5])  # noqa: E731
+    hits = colliding_pairs([("a", v, f, at(0.0)), ("b", v, f, at(0.8)), ("c", v, f, at(3.0))])
+    assert hits == {("a", "b")} or hits == {("b", "a")}
+    assert not colliding_pairs([("a", v, f, at(0.0)), ("c", v, f, at(1.2))])
+
+
+# ------------------------------------------------------------------------------ rendered
+
+
+@pytest.fixture(scope="module")
+def physical(tmp_path_factory):
+    out = tmp_path_factory.mktemp("physical") / "ds"
+    for level, split in (("2", "l2"), ("ladder", "ladder")):
+        cmd = [sys.executable, "-m", "c2f", "synth", "--config", str(TINY), "--out", str(out),
+               "--scenes", "3", "--seed", "11", "--workers", "2", "--quiet",
+               "--occlusion-level", level, "--split", split]  # fmt: skip
+        # the tiny preset pins the stress layout; this test is about the physical one
+        cfg = out.parent / "tiny_physical.yaml"
+        cfg.write_text(TINY.read_text().replace("layout: stress", "layout: physical"))
+        cmd[cmd.index(str(TINY))] = str(cfg)
+        subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=900)
+    return out
+
+
+@pytest.mark.bpy
+def test_physical_objects_touch_the_ground_and_never_interpenetrate(physical):
+    info = records.read_dataset_info(physical)
+    assert info.generator["config"]["layout"] == "physical"
+    meshes = {}
+    checked = 0
+    for split in ("l2", "ladder"):
+        for scene in sorted(p for p in (physical / split).iterdir() if p.name.isdigit()):
+            extras = json.loads((scene / "scene_gt_c2f.json").read_text())
+            for frame in records.read_scene_labels(scene):
+                world_from_cam = frame.camera.world_from_cam
+                items = []
+                for k, o in enumerate(frame.objects):
+                    if o.obj_id not in meshes:
+                        meshes[o.obj_id] = trimesh.load(records.model_path(physical, o.obj_id))
+                    m = meshes[o.obj_id]
+                    scale = extras[str(frame.im_id)][k]["scale"]
+                    # BOP units (mm) -> metres, then the instance scale in the model frame
+                    v = np.asarray(m.vertices) / 1000.0 * scale
+                    world_from_obj = world_from_cam @ o.cam_from_obj
+                    world = se3.transform_points(world_from_obj, v)
+                    assert abs(world[:, 2].min()) < 1e-4, (scene.name, frame.im_id, k)
+                    items.append((str(k), v, np.asarray(m.faces), world_from_obj))
+                assert not colliding_pairs(items), (scene.name, frame.im_id)
+                checked += 1
+    assert checked >= 6
