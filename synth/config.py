@@ -49,6 +49,15 @@ class OcclusionConfig:
     category_occluder_share: float = option(
         0.5, "share of occluders that are procedural category shapes (rest: generic shapes)"
     )
+    same_category_share: float = option(
+        0.0,
+        "share of occluders that are instances of the target's own category (a car hiding a "
+        "car: the multi-object case), kept at scale 1 and labelled as targets (role target, "
+        "no requested level) when at least `same_category_min_visible` of them is visible",
+    )
+    same_category_min_visible: float = option(
+        0.3, "visible share of a same-category occluder's silhouette that makes it a target"
+    )
 
 
 @dataclass
@@ -83,6 +92,11 @@ class SynthConfig:
         "built-in categories used only as occluders (2 instances each in the pool)",
     )
     targets_per_scene: tuple[int, int] = option((1, 3), "target objects per scene: [min, max]")
+    distractors: tuple[int, int] = option(
+        (0, 0),
+        "free distractor objects per scene, [min, max]: generic and occluder-category shapes "
+        "standing (physical) or floating (stress) behind the targets, labelled role distractor",
+    )
     fov_deg: tuple[float, float] = option(
         (40.0, 60.0),
         "horizontal field of view range, degrees (fx = W / 2 / tan(fov / 2)); a wide range such "
@@ -328,6 +342,12 @@ def validate(cfg: SynthConfig) -> None:
     if occ.max_tries < 1:
         raise ConfigError(f"occlusion.max_tries: expected >= 1, got {occ.max_tries}")
     pair("occlusion.occluders_per_target", occ.occluders_per_target, lo=1, integer=True)
+    pair("distractors", cfg.distractors, lo=0, integer=True)
+    for key in ("same_category_share", "same_category_min_visible"):
+        if not 0.0 <= getattr(occ, key) <= 1.0:
+            raise ConfigError(
+                f"occlusion.{key}: expected a share in [0, 1], got {getattr(occ, key)}"
+            )
     if not 0.0 <= occ.category_occluder_share <= 1.0:
         raise ConfigError("occlusion.category_occluder_share: expected a share in [0, 1]")
 

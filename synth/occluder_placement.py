@@ -136,12 +136,14 @@ def occluder_pose(
     target_centre: np.ndarray,
     target_radius: float,
     mesh_radius: float,
+    fixed_scale: float | None = None,
 ) -> tuple[np.ndarray, float]:
     """(world_from_obj (4, 4), mesh scale) of an occluder at `placement`.
 
     The occluder's centre is lam of the way from the camera to the target centre, moved
     sideways (perpendicular to that ray, along image direction phi) by offset * lam * r_t; its
-    bounding radius is size * lam * r_t, so at lam its image is `size` times the target's.
+    bounding radius is size * lam * r_t, so at lam its image is `size` times the target's
+    (with `fixed_scale`, e.g. 1 for a same-category occluder, size is ignored).
     """
     cam_centre = world_from_cam[:3, 3]
     ray = target_centre - cam_centre
@@ -154,7 +156,7 @@ def occluder_pose(
     down = np.cross(n, right)
     lateral = math.cos(placement.phi) * right + math.sin(placement.phi) * down
     centre = cam_centre + placement.lam * ray + placement.offset * r_at * lateral
-    scale = placement.size * r_at / mesh_radius
+    scale = placement.size * r_at / mesh_radius if fixed_scale is None else fixed_scale
     R = se3.axis_angle_to_matrix(np.asarray(placement.rotvec))
     return se3.make_transform(R, centre), float(scale)
 
@@ -186,6 +188,7 @@ def ground_pose(
     mesh_radius: float,
     rest: np.ndarray,
     target_footprint: float = 0.0,
+    fixed_scale: float | None = None,
 ) -> tuple[np.ndarray, float]:
     """(world_from_obj (4, 4), mesh scale) of an occluder standing on the ground (z = 0).
 
@@ -196,7 +199,7 @@ def ground_pose(
     `occluder_pose` (at lam its image is about `size` times the target's). lam is lowered
     until the occluder's footprint circle clears the target's (`target_footprint`, metres,
     about the target centre), so the two never interpenetrate. vertices (N, 3): the mesh in
-    its own frame (metres at scale 1).
+    its own frame (metres at scale 1). `fixed_scale`: as in `occluder_pose`.
     """
     cam_ground = np.array([world_from_cam[0, 3], world_from_cam[1, 3], 0.0])
     target_ground = np.array([target_centre[0], target_centre[1], 0.0])
@@ -211,11 +214,12 @@ def ground_pose(
     lam = float(np.clip(placement.lam, 0.1, 0.98))
     for _ in range(2):  # lam only falls, and the scale with it: the clearance only grows
         scale = placement.size * lam * target_radius / mesh_radius
+        scale = scale if fixed_scale is None else fixed_scale
         # the footprint circles of occluder and target stay apart (no interpenetration)
         room = (dist - target_footprint - 1.05 * flat_radius * scale) / dist
         lam = float(min(lam, max(room, 0.1)))
     r_at = lam * target_radius
-    scale = placement.size * r_at / mesh_radius
+    scale = placement.size * r_at / mesh_radius if fixed_scale is None else fixed_scale
     pts = turned * scale
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     foot = cam_ground + lam * ray + placement.offset * r_at * side

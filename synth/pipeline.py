@@ -83,6 +83,38 @@ class Summary:
     wall_seconds: float = 0.0
 
 
+#: obj_ids of scaled instances: an object rendered as a scaled copy of its pool model (a
+#: resized occluder) gets a model of its own, that scaled mesh, under the obj_id
+#: SCALED_OBJ_ID_BASE + split index * SCALED_SPLIT_STRIDE + scene_id * SCALED_PER_SCENE + the
+#: object's gt_id in the scene spec (unique within a scene, a ladder's several images
+#: included); the split index is the split's place in dataset.json generator.splits (the order
+#: the splits were added in). Deterministic, and unique across workers, shards and splits; pool
+#: obj_ids (1, 2, ...) stay below the base.
+SCALED_OBJ_ID_BASE = 1_000_000
+SCALED_SPLIT_STRIDE = 1_000_000_000
+SCALED_PER_SCENE = 1000
+
+
+def scaled_obj_id(split_index: int, scene_id: int, gt_id: int) -> int:
+    """The obj_id of the scaled instance `gt_id` (spec gt_id) of a scene (see
+    SCALED_OBJ_ID_BASE); ValueError beyond 1000 objects per scene or 10^6 scenes per split."""
+    if not 0 <= gt_id < SCALED_PER_SCENE:
+        raise ValueError(f"gt_id {gt_id}: scaled instances need < {SCALED_PER_SCENE} per scene")
+    if not 0 <= scene_id < SCALED_SPLIT_STRIDE // SCALED_PER_SCENE:
+        raise ValueError(f"scene_id {scene_id}: scaled instances need < 10^6 scenes per split")
+    return (
+        SCALED_OBJ_ID_BASE + split_index * SCALED_SPLIT_STRIDE + scene_id * SCALED_PER_SCENE + gt_id
+    )
+
+
+def split_index(info: DatasetInfo, split: str) -> int:
+    """The place of `split` in dataset.json generator.splits (see scaled_obj_id)."""
+    splits = list(info.generator.get("splits", {}))
+    if split not in splits:
+        raise ValueError(f"dataset.json: generator.splits has no split {split!r}")
+    return splits.index(split)
+
+
 def write_header(out: Path, cfg: SynthConfig, pool: ModelPool, base_seed: int, split: str) -> None:
     """dataset.json and models/ (BOP PLYs + models_info.json).
 
@@ -90,33 +122,70 @@ def write_header(out: Path, cfg: SynthConfig, pool: ModelPool, base_seed: int, s
     seed, except for its occlusion settings (recorded per split in generator.splits): several
     splits of one seed then show the same targets and cameras at different occlusion levels,
     the Occluded PASCAL3D+ protocol. Anything else is refused (datasets are never mixed).
+    Writes hold the dataset's lock (records.dataset_lock): workers of this and other shards
+    add their scaled instances to models/ and dataset.json (records.register_models).
     """
     plain = to_plain(cfg)
     occlusion = plain.pop("occlusion")
     path = out / "dataset.json"
-    if path.exists():
+    if not path.exists() and _write_new_header(out, cfg, pool, base_seed, split, plain, occlusion):
+        return
+    # an existing dataset (or one another shard has just written): check it, add the split
+    info = records.read_dataset_info(out)
+    old = recorded_config(dict(info.generator.get("config", {}))) or {}
+    old.pop("occlusion", None)
+    layout = info.generator.get("layout_version", 1)
+    if layout != LAYOUT_VERSION:
+        raise ValueError(
+            f"--out: {out} was made by an older c2f synth (layout version {layout}, now "
+            f"{LAYOUT_VERSION}: the same config and seed give other scenes); use a new folder"
+        )
+    if old != plain or info.generator.get("base_seed") != base_seed:
+        diff = sorted(k for k in set(plain) | set(old) if old.get(k) != plain.get(k))
+        raise ValueError(
+            f"--out: {out} holds a dataset made with another config or seed "
+            f"(differs in {diff or ['base_seed']}); use a new folder or the same arguments"
+        )
+    splits = info.generator.setdefault("splits", {})
+    if splits.get(split, {}).get("occlusion", occlusion) != occlusion:
+        raise ValueError(f"--split {split}: exists with other occlusion settings in {out}")
+    if split in splits:
+        return
+    with records.dataset_lock(out):  # read again: others may have added models or splits
         info = records.read_dataset_info(out)
-        old = recorded_config(dict(info.generator.get("config", {}))) or {}
-        old.pop("occlusion", None)
-        layout = info.generator.get("layout_version", 1)
-        if layout != LAYOUT_VERSION:
-            raise ValueError(
-                f"--out: {out} was made by an older c2f synth (layout version {layout}, now "
-                f"{LAYOUT_VERSION}: the same config and seed give other scenes); use a new folder"
-            )
-        if old != plain or info.generator.get("base_seed") != base_seed:
-            diff = sorted(k for k in set(plain) | set(old) if old.get(k) != plain.get(k))
-            raise ValueError(
-                f"--out: {out} holds a dataset made with another config or seed "
-                f"(differs in {diff or ['base_seed']}); use a new folder or the same arguments"
-            )
         splits = info.generator.setdefault("splits", {})
         if splits.get(split, {}).get("occlusion", occlusion) != occlusion:
             raise ValueError(f"--split {split}: exists with other occlusion settings in {out}")
         if split not in splits:
             splits[split] = {"occlusion": occlusion}
             records.write_dataset_info(out, info)
-        return
+
+
+def _write_new_header(
+    out: Path, cfg: SynthConfig, pool: ModelPool, base_seed: int, split: str, plain: dict,
+    occlusion: dict,
+) -> bool:  # fmt: skip
+    """write_header of a new dataset, under the dataset's lock; False (nothing written) when
+    dataset.json exists by the time the lock is held (another shard wrote it meanwhile). A
+    failure removes the lock file again, so the folder holds nothing new of ours."""
+    if pool.entries and max(pool.entries) >= SCALED_OBJ_ID_BASE:
+        raise ValueError(f"model pool: obj_ids must stay below {SCALED_OBJ_ID_BASE}")
+    try:
+        with records.dataset_lock(out):
+            if (out / "dataset.json").exists():
+                return False
+            _write_pool_header(out, cfg, pool, base_seed, split, plain, occlusion)
+    except BaseException:
+        if not (out / "dataset.json").exists():
+            (out / records.DATASET_LOCK).unlink(missing_ok=True)
+        raise
+    return True
+
+
+def _write_pool_header(
+    out: Path, cfg: SynthConfig, pool: ModelPool, base_seed: int, split: str, plain: dict,
+    occlusion: dict,
+) -> None:  # fmt: skip
     categories = {}
     for category, entries in pool.by_category.items():
         # Area-weighted surface samples: the procedural meshes are tessellated unevenly, so

@@ -273,14 +273,97 @@ def _occluders(
         count = int(rng.integers(0, k_hi + 1))
     out = []
     for k in range(count):
-        entry = _pick_occluder(cfg, pool, rng, category)
+        # (the extra draw only when asked for: scenes of before stay as they were)
+        same = cfg.occlusion.same_category_share > 0 and (
+            rng.uniform() < cfg.occlusion.same_category_share
+        )
+        if same:
+            cands = pool.by_category[category]
+            entry = cands[int(rng.integers(len(cands)))]
+        else:
+            entry = _pick_occluder(cfg, pool, rng, category)
         out.append(
             ObjectSpec(
                 gt_id=first_gt_id + k, obj_id=entry.obj_id, category=entry.category,
                 instance=entry.instance, role="occluder", source=entry.source,
                 world_from_obj=np.eye(4).tolist(),
                 materials=[_random_material(rng) for _ in range(8)],
-                aimed_at=target, image=image,
+                aimed_at=target, image=image, rigid=bool(same),
+            )
+        )  # fmt: skip
+    return out
+
+
+def _distractors(
+    cfg: SynthConfig,
+    pool: ModelPool,
+    seed: int,
+    eye: np.ndarray,
+    look: np.ndarray,
+    fov: float,
+    targets: list[ObjectSpec],
+    radii: np.ndarray,
+    first_gt_id: int,
+) -> list[ObjectSpec]:
+    """Free distractors (their own stream, "distractors"): generic and occluder-category
+    shapes (never a target category) behind the targets within the horizontal view, each
+    0.5-1.5x the targets' mean radius; standing on the ground in a resting pose (physical)
+    or floating at any turn (stress). Footprint circles are kept clear of the targets' and of
+    each other (up to 20 draws each; a distractor with no room is left out)."""
+    lo, hi = cfg.distractors
+    if hi == 0:
+        return []
+    from synth.occluder_placement import rest_rotations
+    from synth.pool import build_mesh
+
+    rng = aspect_rng(seed, "distractors")
+    count = int(rng.integers(lo, hi + 1))
+    cands = [e for c, es in pool.by_category.items() if c not in cfg.categories for e in es]
+    if not cands:
+        return []
+    view = look - eye
+    view[2] = 0.0
+    dist = float(np.linalg.norm(view))
+    view /= max(dist, 1e-9)
+    side = np.array([-view[1], view[0], 0.0])
+    placed = [
+        (np.asarray(t.world_from_obj)[:2, 3], float(r)) for t, r in zip(targets, radii, strict=True)
+    ]
+    far = dist + float(radii.max())
+    out: list[ObjectSpec] = []
+    for _ in range(count):
+        entry = cands[int(rng.integers(len(cands)))]
+        built = build_mesh(entry.source)
+        mats = [_random_material(rng) for _ in range(8)]
+        scale = float(rng.uniform(0.5, 1.5) * radii.mean() / entry.radius)
+        if cfg.layout == "physical" and entry.category == "generic":
+            rests = rest_rotations(built.vertices, built.faces, repr(entry.source))
+            rest = rests[int(rng.integers(len(rests)))]
+        elif cfg.layout == "physical":
+            rest = np.eye(3)
+        else:
+            rest = se3.random_rotation(rng)
+        R = (se3.rotation_about("z", rng.uniform(-math.pi, math.pi)) if cfg.layout == "physical"
+             else np.eye(3)) @ rest  # fmt: skip
+        pts = built.vertices * scale @ R.T
+        mid = (pts.min(0) + pts.max(0)) / 2
+        r_flat = float(np.linalg.norm(pts[:, :2] - mid[:2], axis=1).max())
+        for _ in range(20):
+            depth = far + r_flat + rng.uniform(0.0, 1.0) * dist
+            across = rng.uniform(-0.8, 0.8) * depth * math.tan(fov / 2)
+            foot = eye[:2] + depth * view[:2] + across * side[:2]
+            if all(np.linalg.norm(foot - c) > r + r_flat for c, r in placed):
+                break
+        else:
+            continue
+        placed.append((foot, r_flat))
+        z = -pts[:, 2].min() if cfg.layout == "physical" else rng.uniform(0.0, 2.0) * r_flat
+        t = np.array([foot[0] - mid[0], foot[1] - mid[1], z])
+        out.append(
+            ObjectSpec(
+                gt_id=first_gt_id + len(out), obj_id=entry.obj_id, category=entry.category,
+                instance=entry.instance, role="distractor", source=entry.source,
+                world_from_obj=se3.make_transform(R, t).tolist(), scale=scale, materials=mats,
             )
         )  # fmt: skip
     return out
@@ -386,6 +469,8 @@ def sample_scene(
             objects.extend(occs)
             gt_id += len(occs)
 
+    objects.extend(_distractors(cfg, pool, seed, eye, look, fov, objects[:n], radii, gt_id))
+
     lights = []
     for i in range(int(rng.integers(cfg.lights[0], cfg.lights[1] + 1))):
         az, el = rng.uniform(0, 2 * math.pi), rng.uniform(0.3, 1.3)
@@ -421,6 +506,7 @@ def sample_scene(
         truncation_margin=cfg.truncation_margin, textures=cfg.textures,
         max_tries=cfg.occlusion.max_tries, bins=dict(cfg.occlusion.bins), backdrop=backdrop,
         ladder=ladder, layout=cfg.layout,
+        same_category_min_visible=cfg.occlusion.same_category_min_visible,
     )  # fmt: skip
 
 

@@ -109,6 +109,9 @@ class ObjectSpec:
     level: int | None = None
     #: occluders: the gt_id of the target they are aimed at (None: free)
     aimed_at: int | None = None
+    #: occluders of the target's own category: kept at scale 1 (labelled as a target in the
+    #: images where enough of it is visible)
+    rigid: bool = False
     #: occluders of a ladder scene: the image (index into SceneSpec.ladder) they appear in,
     #: hidden in the others; None: in every image
     image: int | None = None
@@ -157,6 +160,8 @@ class SceneSpec:
     bins: dict[int, tuple[float, float]] = field(default_factory=dict)
     #: a photo behind the scene (None: the template and HDRI alone)
     backdrop: BackdropSpec | None = None
+    #: visible share that makes a same-category (rigid) occluder a labelled target
+    same_category_min_visible: float = 0.3
     #: "stress": occluders float on the camera ray at any turn; "physical": every object stands
     #: on the ground (z = 0) in a resting pose and no two meshes interpenetrate
     layout: str = "stress"
@@ -166,6 +171,9 @@ class SceneSpec:
 
     def targets(self) -> list[ObjectSpec]:
         return [o for o in self.objects if o.role == "target"]
+
+    def distractors(self) -> list[ObjectSpec]:
+        return [o for o in self.objects if o.role == "distractor"]
 
     def image_count(self) -> int:
         return 1 if self.ladder is None else len(self.ladder)

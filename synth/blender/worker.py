@@ -150,7 +150,7 @@ class SceneRenderer:
             rest = rests[int(placement.rest * len(rests)) % len(rests)]
             world_from_obj, scale = ground_pose(
                 placement, self.world_from_cam, world_centre, t_radius, built.vertices,
-                o_radius, rest, _footprint_radius(target),
+                o_radius, rest, _footprint_radius(target), 1.0 if occ.rigid else None,
             )  # fmt: skip
         else:
             # Keep the occluder clear of the camera and of the target (bounding spheres).
@@ -158,8 +158,9 @@ class SceneRenderer:
             lam = float(np.clip(placement.lam, 0.1, max(0.1, lam_max)))
             p = dataclasses.replace(placement, lam=lam)
             world_from_centre, scale = occluder_pose(
-                p, self.world_from_cam, world_centre, t_radius, o_radius
-            )
+                p, self.world_from_cam, world_centre, t_radius, o_radius,
+                1.0 if occ.rigid else None,
+            )  # fmt: skip
             # The mesh's bounding-box centre is at o_centre in its own frame: shift it there.
             world_from_obj = world_from_centre @ se3.make_transform(np.eye(3), -o_centre * scale)
         occ.world_from_obj = world_from_obj.tolist()
@@ -192,7 +193,11 @@ class SceneRenderer:
 
             # Even centred on the target the occluder covers too little (by the hull
             # estimate): grow it, up to MAX_OCCLUDER_SIZE.
-            while base.size < MAX_OCCLUDER_SIZE and cover(base.with_offset(0.0)) < share:
+            while (
+                not occ.rigid
+                and base.size < MAX_OCCLUDER_SIZE
+                and cover(base.with_offset(0.0)) < share
+            ):
                 base = dataclasses.replace(base, size=min(MAX_OCCLUDER_SIZE, base.size * 1.25))
 
             def coverage(offset, occ=occ, base=base):
@@ -213,7 +218,10 @@ class SceneRenderer:
         move = set()
         for pair in colliding_pairs(items):
             a, b = sorted(int(name) for name in pair)
-            move.add(b if self.by_gt[b].role == "occluder" else a)
+            # targets and distractors are placed clear of each other by the sampler
+            movable = [g for g in (b, a) if self.by_gt[g].role == "occluder"]
+            if movable:
+                move.add(movable[0])
         return move
 
     def show_image(self, image: int) -> None:
@@ -235,6 +243,8 @@ class ImageLabels:
     full: dict[int, np.ndarray]
     totals: dict[int, int]
     stats: dict
+    #: spec gt_id -> the role written for it where it differs from the spec's
+    roles: dict[int, str] = dataclasses.field(default_factory=dict)
 
 
 #: fresh occluder placements (new directions, sizes and turns) tried for one image before its
@@ -290,7 +300,16 @@ def _occlude_image(r: SceneRenderer, image: int, full_t, totals_t) -> ImageLabel
     for o in occluders:  # their own full silhouettes, now that they are placed
         full[o.gt_id], totals[o.gt_id] = r.full_silhouette(o.gt_id)
     stats = measure(lp.id_map, full, totals)
-    return ImageLabels(image, targets + occluders, lp, full, totals, stats)
+    # A same-category occluder visible enough is a target of this image (no requested level).
+    roles = {
+        o.gt_id: "target"
+        for o in occluders
+        if o.rigid
+        and stats[o.gt_id].full_in
+        and 1.0 - stats[o.gt_id].occ_ratio >= spec.same_category_min_visible
+    }
+    objects = targets + spec.distractors() + occluders
+    return ImageLabels(image, objects, lp, full, totals, stats, roles)
 
 
 def _separate(r: SceneRenderer, objects: list[ObjectSpec], placements) -> bool:
@@ -319,7 +338,8 @@ def _search_levels(
         for gid, goal in goals.items():
             aimed = [o for o in occluders if o.aimed_at == gid]
             r.search(gid, aimed, full_t[gid], goal, placements, rng)
-        if spec.layout == "physical" and not _separate(r, targets + occluders, placements):
+        fixed = targets + spec.distractors()
+        if spec.layout == "physical" and not _separate(r, fixed + occluders, placements):
             return None
         lp = r.label_pass()
         stats = measure(lp.id_map, full_t, totals_t)
@@ -370,7 +390,7 @@ def render_scene(
         full_t, totals_t = {}, {}
         for o in spec.objects:  # occluders out of the way while the targets' silhouettes render
             r.objs[o.gt_id].hide_render = o.role == "occluder"
-        for o in targets:
+        for o in targets + spec.distractors():  # fixed in every image
             full_t[o.gt_id], totals_t[o.gt_id] = r.full_silhouette(o.gt_id)
         timer.add("silhouettes", t)
 
@@ -464,12 +484,43 @@ def strip_image_metadata(path: str | Path) -> None:
         path.write_bytes(clean)
 
 
+def _scaled_models(tmp_scene: Path, spec: SceneSpec, im: ImageLabels) -> dict[int, int]:
+    """Give every object of the image rendered as a scaled copy of its model (scale != 1, the
+    resized occluders) a model of its own, that scaled mesh, so that the BOP files alone are
+    exact: its obj_id (synth.pipeline.scaled_obj_id: split, scene, spec gt_id), its PLY,
+    models_info.json and dataset.json `models` entries (category: the source model's,
+    instance "<instance>@x<scale>"), registered under the dataset's lock
+    (records.register_models) before the scene's transaction commits. Returns {spec gt_id:
+    obj_id}. A scene rendered outside a dataset (no dataset.json beside its split folder, as
+    in bench/synth_throughput.py) registers nothing: {} (pool obj_id and scale kept)."""
+    from synth.pipeline import scaled_obj_id, split_index
+
+    scaled = [o for o in im.objects if float(o.scale) != 1.0]
+    root = tmp_scene.parent.parent  # scene_transaction: beside DATASET/<split>/<scene_id>
+    if not scaled or not (root / "dataset.json").is_file():
+        return {}
+    index = split_index(records.read_dataset_info(root), tmp_scene.parent.name)
+    own: dict[int, int] = {}
+    models = {}
+    for o in scaled:
+        built = build_mesh(o.source)
+        own[o.gt_id] = scaled_obj_id(index, spec.scene_id, o.gt_id)
+        models[own[o.gt_id]] = (
+            records.ModelInfo(o.category, f"{o.instance}@x{float(o.scale):.4f}"),
+            built.vertices * float(o.scale),
+            built.faces,
+        )
+    records.register_models(root, models)
+    return own
+
+
 def _image_labels(tmp_scene: Path, spec: SceneSpec, r: SceneRenderer, im: ImageLabels):
     """Write one image's depth and masks; returns its FrameRecord. The image's gt_ids are
     the objects' indices in `im.objects` (targets first, so a target keeps its gt_id in
     every image of a ladder); the label pass's pass indices are the spec's gt_ids + 1."""
     lp, full, stats = im.label_pass, im.full, im.stats
     local = {o.gt_id: k for k, o in enumerate(im.objects)}
+    own = _scaled_models(tmp_scene, spec, im)
     records.write_depth(records.depth_path(tmp_scene, im.image), lp.depth)
     objects = []
     for o in im.objects:
@@ -479,9 +530,10 @@ def _image_labels(tmp_scene: Path, spec: SceneSpec, r: SceneRenderer, im: ImageL
         records.write_mask(
             records.mask_path(tmp_scene, im.image, local[gid], visible=True), visible
         )
-        # BOP poses are rigid: an occluder rendered as a scaled copy of its model gets its
-        # rigid pose here and the scale in scene_gt_c2f (extra "scale", applied to the model
-        # in its own frame first). Targets always have scale 1.
+        # BOP poses are rigid: an object rendered as a scaled copy of its model (an occluder;
+        # targets have scale 1) is labelled as its own scaled model (_scaled_models) at its
+        # rigid pose, scale 1.0; scene_gt_c2f keeps the pool model and its scale (applied to
+        # the model in its own frame first) as source_obj_id and source_scale.
         world_from_obj = np.asarray(o.world_from_obj)
         cam_from_obj = r.cam_from_world @ world_from_obj
         s = stats[gid]
@@ -492,10 +544,13 @@ def _image_labels(tmp_scene: Path, spec: SceneSpec, r: SceneRenderer, im: ImageL
             vp = pascal3d.from_cam_from_obj(cam_from_obj, r.K)
         requested = spec.requested_level(o, im.image) if o.role == "target" else None
         ladder = {"ladder": spec.scene_id} if spec.ladder is not None else {}
+        scale = {"scale": float(o.scale)}
+        if gid in own:
+            scale = {"scale": 1.0, "source_obj_id": o.obj_id, "source_scale": float(o.scale)}
         c2f = C2FInfo(
             category=o.category,
             instance=o.instance,
-            role=o.role,
+            role=im.roles.get(o.gt_id, o.role),
             viewpoint=vp,
             occ_ratio=float(s.occ_ratio),
             trunc_ratio=float(s.trunc_ratio),
@@ -505,12 +560,12 @@ def _image_labels(tmp_scene: Path, spec: SceneSpec, r: SceneRenderer, im: ImageL
             extra={
                 "requested_level": requested,
                 "attempt": spec.attempt,
-                "scale": float(o.scale),
+                **scale,
                 **ladder,
                 **({"aimed_at": o.aimed_at} if o.aimed_at is not None else {}),
             },
         )
-        objects.append(ObjectRecord(o.obj_id, cam_from_obj, info, c2f))
+        objects.append(ObjectRecord(own.get(gid, o.obj_id), cam_from_obj, info, c2f))
     return FrameRecord(im.image, CameraRecord(r.K, 1.0, r.world_from_cam), objects)
 
 

@@ -89,8 +89,11 @@ def physical(tmp_path_factory):
                "--scenes", "3", "--seed", "11", "--workers", "2", "--quiet",
                "--occlusion-level", level, "--split", split]  # fmt: skip
         # the tiny preset pins the stress layout; this test is about the physical one
+        # ... with distractors and cars hiding cars, which must obey the same rules
         cfg = out.parent / "tiny_physical.yaml"
-        cfg.write_text(TINY.read_text().replace("layout: stress", "layout: physical"))
+        text = TINY.read_text().replace("layout: stress", "layout: physical")
+        text = text.replace("occlusion:\n", "occlusion:\n  same_category_share: 0.5\n")
+        cfg.write_text(text + "distractors: [1, 2]\n")
         cmd[cmd.index(str(TINY))] = str(cfg)
         subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=900)
     return out
@@ -102,7 +105,10 @@ def test_physical_objects_touch_the_ground_and_never_interpenetrate(physical):
     assert info.generator["config"]["layout"] == "physical"
     meshes = {}
     checked = 0
+    roles = set()
     for split in ("l2", "ladder"):
+        if not (physical / split).is_dir():  # no ladder of this seed was kept
+            continue
         for scene in sorted(p for p in (physical / split).iterdir() if p.name.isdigit()):
             extras = json.loads((scene / "scene_gt_c2f.json").read_text())
             for frame in records.read_scene_labels(scene):
@@ -113,6 +119,7 @@ def test_physical_objects_touch_the_ground_and_never_interpenetrate(physical):
                         meshes[o.obj_id] = trimesh.load(records.model_path(physical, o.obj_id))
                     m = meshes[o.obj_id]
                     scale = extras[str(frame.im_id)][k]["scale"]
+                    roles.add((o.c2f.role, o.c2f.category))
                     # BOP units (mm) -> metres, then the instance scale in the model frame
                     v = np.asarray(m.vertices) / 1000.0 * scale
                     world_from_obj = world_from_cam @ o.cam_from_obj
@@ -121,4 +128,38 @@ def test_physical_objects_touch_the_ground_and_never_interpenetrate(physical):
                     items.append((str(k), v, np.asarray(m.faces), world_from_obj))
                 assert not colliding_pairs(items), (scene.name, frame.im_id)
                 checked += 1
-    assert checked >= 6
+    assert checked >= 3
+    assert ("distractor", "generic") in roles or any(r == "distractor" for r, _ in roles)
+    assert ("occluder", "car") in roles or ("target", "car") in roles
+
+
+def test_distractors_have_their_own_stream_and_stand_clear():
+    from synth.config import load_config
+    from synth.pool import build_mesh, build_pool
+    from synth.sampler import sample_scene
+    from synth.templates import load_template
+
+    hdris = [f"hdri_{i}.exr" for i in range(8)]
+    base = {"layout": "physical", "occlusion.level": "2"}
+    specs = {}
+    for d in ((0, 0), (2, 3)):
+        cfg = load_config(TINY, {**base, "distractors": d})
+        pool = build_pool(cfg, 4)
+        specs[d] = [sample_scene(cfg, pool, load_template(cfg.template), hdris, 4, s)
+                    for s in range(4)]  # fmt: skip
+    for plain, busy in zip(specs[(0, 0)], specs[(2, 3)], strict=True):
+        others = [o for o in busy.objects if o.role != "distractor"]
+        assert others == plain.objects and busy.lights == plain.lights
+        assert busy.hdri == plain.hdri and busy.cycles_seed == plain.cycles_seed
+        distractors = busy.distractors()
+        assert 1 <= len(distractors) <= 3
+        gt_ids = [o.gt_id for o in busy.objects]
+        assert gt_ids == list(range(len(gt_ids)))
+        items = []
+        for o in busy.targets() + distractors:
+            assert o.role == "target" or o.category != "car"
+            built = build_mesh(o.source)
+            world = se3.transform_points(np.asarray(o.world_from_obj), built.vertices * o.scale)
+            assert math.isclose(world[:, 2].min(), 0.0, abs_tol=1e-6)
+            items.append((str(o.gt_id), built.vertices * o.scale, built.faces, o.world_from_obj))
+        assert not colliding_pairs(items)

@@ -83,9 +83,11 @@ def _digest_without_new_fields(specs) -> str:
         assert d.pop("backdrop") is None
         assert d.pop("ladder") is None
         assert d.pop("layout") == "stress"
+        assert d.pop("same_category_min_visible") == 0.3
         for o in d["objects"]:
             assert o.pop("body") is None
             assert o.pop("image") is None
+            assert o.pop("rigid") is False
         plain.append(d)
     return hashlib.sha256(json.dumps(_norm(plain), sort_keys=True).encode()).hexdigest()[:16]
 
