@@ -1,6 +1,8 @@
 """Benchmark of inference: feature extraction (cpu.yaml's EfficientNet-Lite0 network on a
 320 x 448 image), the coarse stage, and the fine stage per object for 1 and 3 objects per image,
-with proposals refined one by one vs batched, measured in the same run. Prints one JSON line.
+with proposals refined one by one vs batched, and the whole estimator (infer.estimate: both
+proposal rounds, refinement, pixel competition, second round) with the default config on the
+3-object map, measured in the same run. Prints one JSON line.
 
 The feature maps of the coarse and fine timings are synthetic (rendered vertex features at
 known poses, testing.features) so that the figures need no trained checkpoint; the network's
@@ -23,7 +25,8 @@ import numpy as np
 import torch
 
 from infer.coarse import GridScorer, propose
-from infer.config import CoarseConfig, GridConfig, RefineConfig
+from infer.config import CoarseConfig, EstimateConfig, GridConfig, InferConfig, RefineConfig
+from infer.estimate import CategoryModel, estimate
 from infer.grid import build_cache
 from infer.refine import ImageScores, refine
 from posecore import pascal3d
@@ -109,6 +112,18 @@ def main() -> None:
         out["fine_steps"] = cfg.steps
         per_obj3 = out["fine_batched_s_per_object_3obj"]
         out["pipeline_s_per_object_3obj"] = (out["features_s"] + out["coarse_s"]) / 3 + per_obj3
+        # the whole estimator as `c2f infer` runs it (early stopping on)
+        icfg = InferConfig(cache_dir=cache_dir)
+        if args.smoke:
+            icfg = InferConfig(
+                refine=RefineConfig(steps=30, milestones=(15,)),
+                estimate=EstimateConfig(second_round_steps=10),
+                cache_dir=cache_dir,
+            )
+        model = CategoryModel("car", mesh, vf, clutter, cache_dir)
+        estimate(fmap, K, [model], icfg)  # warm-up: the cache
+        out["estimate_s_3obj"] = median_time(lambda: estimate(fmap, K, [model], icfg), reps)
+        out["estimate_s_per_object_3obj"] = out["estimate_s_3obj"] / 3
     print(json.dumps(out))
 
 

@@ -49,6 +49,8 @@ def _check_device(text: str) -> None:
         dev = torch.device(text)
     except (RuntimeError, ValueError):
         raise ValueError(f"--device: expected cpu, cuda or cuda:N, got {text!r}") from None
+    if dev.type not in ("cpu", "cuda"):
+        raise ValueError(f"--device: expected cpu, cuda or cuda:N, got {text!r}")
     if dev.type == "cuda":
         if not torch.cuda.is_available():
             raise ValueError(f"--device: {text} requested, but CUDA is not available here")
@@ -172,7 +174,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", required=True, help="predictions JSON")
     ap.add_argument("--config", help="YAML preset (configs/infer/*.yaml)")
     ap.add_argument("--viz", help="folder for overlays")
-    ap.add_argument("--device", default="cpu")
+    ap.add_argument(
+        "--device",
+        default="cpu",
+        help="cpu | cuda | cuda:N: where the network and the whole estimator run (coarse "
+        "grid, refinement, pixel competition); the same code on either",
+    )
     ap.add_argument("--init", choices=["generative", "boxes"], default="generative")
     ap.add_argument("--boxes", help="JSON of 2D boxes for --init boxes")
     ap.add_argument(
@@ -256,9 +263,10 @@ def main(argv: list[str] | None = None) -> int:
                     if o.cam_from_obj is not None and (o.c2f is None or o.c2f.role == "target")
                 ]
             name = key.replace("/", "_") + ".png"
+            prep_host, models_host = predictor.on_host(timing["prepared"])  # numpy drawing
             try:
-                write_overlay(Path(args.viz) / name, rgb, K, ests, cuboids, timing["prepared"],
-                              predictor.models, gt)  # fmt: skip
+                write_overlay(Path(args.viz) / name, rgb, K, ests, cuboids, prep_host,
+                              models_host, gt)  # fmt: skip
             except OSError as exc:
                 print(f"c2f infer: --viz: cannot write {name}: {exc}", file=sys.stderr)
                 return 1

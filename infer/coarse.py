@@ -56,10 +56,20 @@ class GridScorer:
     vertices become one index vector (padded to the longest with an index into a zero block);
     a location only adds a constant to it, so scoring one location for all poses is a single
     `embedding_bag` sum over a shifted view of the flat maps.
+
+    Its index tensors live on `device` (the estimator passes the model's); scoring runs on
+    the feature map's device, moving them there if it is another.
     """
 
-    def __init__(self, cache: PoseCache, size: tuple[int, int], locations: np.ndarray):
+    def __init__(
+        self,
+        cache: PoseCache,
+        size: tuple[int, int],
+        locations: np.ndarray,
+        device: torch.device | str = "cpu",
+    ):
         H, W = size
+        self.device = dev = torch.device(device)
         self.size = size
         self.locations = np.rint(locations).astype(np.int64)  # (L, 2) integer pixels (u, v)
         offs = np.rint(cache.offsets * W).astype(np.int64)  # (R, D, V, 2) pixels
@@ -69,10 +79,10 @@ class GridScorer:
         P = self.n_r * self.n_d
         offs = offs.reshape(P, V, 2)
         vis = cache.visible.reshape(P, V)
-        self.counts = torch.as_tensor(np.maximum(vis.sum(1), 1), dtype=torch.float32)
+        self.counts = torch.as_tensor(np.maximum(vis.sum(1), 1), dtype=torch.float32, device=dev)
         # silhouette area over the map's, per pose (the evidence objective's factor)
         area = cache.silhouette_areas.reshape(P) * W / H  # (width^2 units) * W^2 / (H W)
-        self.area_fraction = torch.as_tensor(area, dtype=torch.float32)
+        self.area_fraction = torch.as_tensor(area, dtype=torch.float32, device=dev)
         base = (self.locations[:, 1] + pad) * self.Wp + (self.locations[:, 0] + pad)
         b0 = int(base.min())
         self.shifts = (base - b0).tolist()  # per location, >= 0 and < Hp * Wp
@@ -84,7 +94,15 @@ class GridScorer:
         flat_idx = (np.arange(V) * (self.Hp * self.Wp) + b0)[order] + offs[rows, order, 1] * self.Wp
         flat_idx += offs[rows, order, 0]
         start = np.where(vis[rows, order], flat_idx, self.zero_block)
-        self.start = torch.as_tensor(start)
+        self.start = torch.as_tensor(start, device=dev)
+
+    def to(self, device: torch.device | str) -> GridScorer:
+        """Move the index tensors to `device` (in place); returns self."""
+        self.device = torch.device(device)
+        self.counts = self.counts.to(self.device)
+        self.area_fraction = self.area_fraction.to(self.device)
+        self.start = self.start.to(self.device)
+        return self
 
     def __call__(
         self,
@@ -94,7 +112,8 @@ class GridScorer:
         objective: Objective,
         explained: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """Scores (R, D, L) for feature_map (C, H, W), vertex_features (V, C), clutter (C,):
+        """Scores (R, D, L), on the feature map's device, for feature_map (C, H, W),
+        vertex_features (V, C), clutter (C,):
         per hypothesis the mean margin over clutter of its visible vertices ("margin"), or
         that times its silhouette's fraction of the map ("evidence"); the objective is the
         configured one (CoarseConfig.objective), there is no default here.
@@ -107,14 +126,17 @@ class GridScorer:
         C, H, W = feature_map.shape
         if (H, W) != tuple(self.size):
             raise ValueError(f"feature_map: expected size {self.size}, got {(H, W)}")
+        dev = feature_map.device
+        if dev != self.device:
+            self.to(dev)
         f = feature_map.reshape(C, H * W).float()
-        margins = vertex_features.float() @ f - (clutter.float() @ f)[None, :]
+        margins = vertex_features.to(dev).float() @ f - (clutter.to(dev).float() @ f)[None, :]
         if explained is not None:
-            margins = margins * (~explained.reshape(1, H * W)).float()
+            margins = margins * (~explained.to(dev).reshape(1, H * W)).float()
         p = self.pad
         flat = F.pad(margins.reshape(-1, H, W), (p, p, p, p)).reshape(-1)
-        flat = torch.cat([flat, torch.zeros(self.Hp * self.Wp)])
-        out = torch.empty(len(self.shifts), self.start.shape[0])
+        flat = torch.cat([flat, torch.zeros(self.Hp * self.Wp, device=dev)])
+        out = torch.empty(len(self.shifts), self.start.shape[0], device=dev)
         for li, shift in enumerate(self.shifts):
             out[li] = F.embedding_bag(self.start, flat[shift:, None], mode="sum")[:, 0]
         out = out.T / self.counts[:, None]
@@ -126,8 +148,8 @@ class GridScorer:
 def peaks(location_scores: np.ndarray, window: int, threshold: float) -> list[int]:
     """Indices of local maxima (in a window x window neighbourhood) of a (ny, nx) map that
     exceed `threshold`, best first."""
-    t = torch.as_tensor(location_scores)[None, None]
-    pooled = F.max_pool2d(t, window, stride=1, padding=window // 2)[0, 0].numpy()
+    t = torch.as_tensor(location_scores, device="cpu")[None, None]  # a small host map
+    pooled = F.max_pool2d(t, window, stride=1, padding=window // 2)[0, 0].cpu().numpy()
     keep = (location_scores >= pooled) & (location_scores > threshold)
     idx = np.flatnonzero(keep.ravel())
     return [int(i) for i in idx[np.argsort(-location_scores.ravel()[idx], kind="stable")]]
@@ -196,17 +218,19 @@ def propose(
     """
     C, H, W = feature_map.shape
     if scorer is None:
-        scorer = GridScorer(cache, (H, W), grid.location_pixels(H, W))
-    scores = scorer(feature_map, vertex_features, clutter, config.objective, explained)
+        scorer = GridScorer(cache, (H, W), grid.location_pixels(H, W), feature_map.device)
+    # Scored on the feature map's device; the (R, D, L) scores then come to the host in one
+    # read, for the few peaks and proposals picked from them.
+    scores = scorer(feature_map, vertex_features, clutter, config.objective, explained).cpu()
     flat = scores.reshape(-1, scores.shape[2])  # (R * D, L)
     loc_map, best = flat.max(dim=0)
     nx, ny = grid.locations
-    top = peaks(loc_map.numpy().reshape(ny, nx), config.nms_window, -np.inf)
+    top = peaks(loc_map.cpu().numpy().reshape(ny, nx), config.nms_window, -np.inf)
     # the threshold is on the mean margin of each peak's best hypothesis
     if config.objective == "margin":
         support = loc_map
     else:  # evidence = margin x area fraction: the margin without a second pass
-        support = loc_map / scorer.area_fraction.clamp(min=1e-12)[best]
+        support = loc_map / scorer.area_fraction.cpu().clamp(min=1e-12)[best]
     n_min = config.min_peaks if min_peaks is None else min_peaks
     above = [li for li in top if float(support[li]) > config.threshold]
     top = above + [li for li in top if li not in above][: max(0, n_min - len(above))]
@@ -230,8 +254,8 @@ def propose_at(
     (the best `config.per_peak` distinct rotations), so that both initialisations give the
     fine stage the same starts per object."""
     C, H, W = feature_map.shape
-    scorer = GridScorer(cache, (H, W), locations)
-    scores = scorer(feature_map, vertex_features, clutter, config.objective)
+    scorer = GridScorer(cache, (H, W), locations, feature_map.device)
+    scores = scorer(feature_map, vertex_features, clutter, config.objective).cpu()
     out = []
     for li in range(len(locations)):
         out += _select_at(scores, li, cache, scorer.locations, K, W, config)

@@ -5,12 +5,12 @@
     refine    the fine stage's optimiser (infer.refine)
     estimate  rounds, duplicates, multi-object reasoning and confidence (infer.estimate)
 
-plus the top-level keys image_size, image_scale and cache_dir (infer.predictor). No section
-nests another: a function that needs several takes them separately or the whole InferConfig.
-Presets are YAML files (configs/infer/*.yaml) read by `load_infer_config` through the shared
-loader posecore.config: an unknown key anywhere, a value of the wrong type and a value out of
-range are a ConfigError naming the file and the dotted key. Built in Python, every section
-checks itself the same way (types by posecore.config.coerce, then its ranges).
+plus the top-level keys image_size, image_scale, cache_dir and autocast (infer.predictor). No
+section nests another: a function that needs several takes them separately or the whole
+InferConfig. Presets are YAML files (configs/infer/*.yaml) read by `load_infer_config` through
+the shared loader posecore.config: an unknown key anywhere, a value of the wrong type and a
+value out of range are a ConfigError naming the file and the dotted key. Built in Python, every
+section checks itself the same way (types by posecore.config.coerce, then its ranges).
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ from posecore.config import option as _f
 from train.config import CANVAS_MULTIPLE
 
 __all__ = [
+    "Autocast",
     "CoarseConfig",
     "ConfidenceRule",
     "ConfigError",
@@ -48,6 +49,8 @@ __all__ = [
 Objective = Literal["evidence", "margin"]
 #: how an object's confidence is computed (EstimateConfig.confidence)
 ConfidenceRule = Literal["evidence", "paper"]
+#: the backbone's mixed precision (InferConfig.autocast)
+Autocast = Literal["none", "bf16"]
 
 
 @functools.cache
@@ -316,6 +319,12 @@ class InferConfig:
         "folder of the coarse stage's vertex caches (one per mesh, grid and field of view); "
         "'': $C2F_CACHE/coarse, or ~/.cache/c2f-pose/coarse; null: no disk cache",
     )
+    autocast: Autocast = _f(
+        "none",
+        "mixed precision of the backbone's forward pass: 'none' (float32), or 'bf16' (bfloat16 "
+        "autocast, on a GPU or the CPU); the feature map is float32 either way, and the coarse "
+        "and fine stages always run in float32",
+    )
 
     def __post_init__(self) -> None:
         sections = {"grid": GridConfig, "coarse": CoarseConfig, "refine": RefineConfig,
@@ -323,7 +332,7 @@ class InferConfig:
         for key, cls in sections.items():
             value = getattr(self, key)
             _require(isinstance(value, cls), key, f"a {cls.__name__}", value)
-        for key in ("image_size", "image_scale", "cache_dir"):
+        for key in ("image_size", "image_scale", "cache_dir", "autocast"):
             hint = _hints(InferConfig)[key]
             object.__setattr__(self, key, coerce(getattr(self, key), hint, key))
         if self.image_size is not None:

@@ -12,7 +12,9 @@ with multi-object reasoning (docs/method.md sections 5 and 6).
        the reference, the sum of the object score over its winning pixels).
 
 Everything happens at the feature-map resolution with the feature map's own K; poses are the
-same 3D poses the full image shows.
+same 3D poses the full image shows. Everything happens on the feature map's device (CPU or
+GPU, the same code): scores, rendering, masks and the pixel competition; only the estimates
+returned (and a trace's poses) are brought to the host.
 """
 
 from __future__ import annotations
@@ -35,7 +37,8 @@ from posecore.diff import transform_points
 class CategoryModel:
     """What the estimator needs of one category: its cuboid, vertex features (V, C) and the
     clutter mean (C,); coarse caches and scorers are made on demand per grid, camera shape and
-    map size, kept in memory and (when cache_dir is set) on disk."""
+    map size, kept in memory and (when cache_dir is set) on disk. The vertex features' device
+    is the model's: caches are built and scorers kept there."""
 
     name: str
     mesh: CuboidMesh
@@ -49,8 +52,13 @@ class CategoryModel:
         """The vertex cache of `grid` for feature maps of this K (3, 3) and width."""
         key = (grid, fov_bucket(K[0, 0] / width), fov_bucket(K[1, 1] / width))
         if key not in self._caches:
-            self._caches[key] = build_cache(self.mesh, grid, K, width, self.cache_dir)
+            self._caches[key] = build_cache(self.mesh, grid, K, width, self.cache_dir, self.device)
         return self._caches[key]
+
+    @property
+    def device(self) -> torch.device:
+        """The model's device (its vertex features')."""
+        return self.vertex_features.device
 
     def scorer(
         self, K: np.ndarray, size: tuple[int, int], grid: GridConfig
@@ -60,7 +68,7 @@ class CategoryModel:
         cache = self.cache(K, W, grid)
         key = (grid, fov_bucket(K[0, 0] / W), fov_bucket(K[1, 1] / W), H, W)
         if key not in self._scorers:
-            self._scorers[key] = GridScorer(cache, size, grid.location_pixels(H, W))
+            self._scorers[key] = GridScorer(cache, size, grid.location_pixels(H, W), self.device)
         return cache, self._scorers[key]
 
 
@@ -82,13 +90,13 @@ def _masks_and_scores(
     """Per hypothesis (B, H, W): the object score (NaN where not rendered) and its mask
     (score > clutter and score > 0)."""
     H, W = scores.size
-    B = poses.shape[0]
-    verts = torch.as_tensor(model.mesh.vertices, dtype=poses.dtype)
-    faces = torch.as_tensor(model.mesh.faces)
+    B, dev = poses.shape[0], poses.device
+    verts = torch.as_tensor(model.mesh.vertices, dtype=poses.dtype, device=dev)
+    faces = torch.as_tensor(model.mesh.faces, device=dev)
     with torch.no_grad():
         vc = transform_points(poses[:, :3, :3], poses[:, :3, 3], verts)
-        obj, idx = object_scores(scores, vc, faces, K.to(poses.dtype))
-    score = torch.full((B * H * W,), float("nan"), dtype=obj.dtype)
+        obj, idx = object_scores(scores, vc, faces, K.to(dev, poses.dtype))
+    score = torch.full((B * H * W,), float("nan"), dtype=obj.dtype, device=dev)
     score[idx] = obj
     score = score.reshape(B, H, W)
     clutter = scores.clutter_score.reshape(1, H, W).to(score.dtype)
@@ -127,7 +135,7 @@ class Trace:
         self.events: list[dict] = []
 
     def note(self, event: str, h: _Hypothesis, **extra) -> None:
-        pose = h.pose.detach().double().numpy()
+        pose = h.pose.detach().cpu().double().numpy()
         category = h.model.name if h.model is not None else None
         self.events.append({"event": event, "id": h.hid, "round": h.round, "category": category,
                             "pose": np.round(pose, 6).tolist(), **extra})  # fmt: skip
@@ -166,14 +174,16 @@ def _refine_batch(
     for model in {id(h.model): h.model for h in hyps}.values():
         ids = [i for i, h in enumerate(hyps) if h.model is model]
         poses = torch.stack([hyps[i].pose for i in ids])
-        verts = torch.as_tensor(model.mesh.vertices, dtype=poses.dtype)
-        faces = torch.as_tensor(model.mesh.faces)
+        verts = torch.as_tensor(model.mesh.vertices, dtype=poses.dtype, device=poses.device)
+        faces = torch.as_tensor(model.mesh.faces, device=poses.device)
         pm = None if pixel_masks is None else pixel_masks[ids]
         res = refine(hyps[ids[0]].scores, verts, faces, K, poses, config, pixel_mask=pm,
                      steps=steps, milestones=milestones)  # fmt: skip
-        for j, i in enumerate(ids):
-            hyps[i].pose, hyps[i].loss = res.cam_from_obj[j], float(res.loss[j])
-            hyps[i].update_masks(K)
+        # the masks of the whole batch in one rendering
+        score_maps, masks = _masks_and_scores(hyps[ids[0]].scores, model, res.cam_from_obj, K)
+        for j, (i, loss) in enumerate(zip(ids, res.loss.tolist(), strict=True)):
+            hyps[i].pose, hyps[i].loss = res.cam_from_obj[j], loss
+            hyps[i].score_map, hyps[i].mask = score_maps[j], masks[j]
 
 
 def compete(score: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -269,7 +279,8 @@ def estimate(
     second_round = (est.second_round_steps, ())
     C, H, W = feature_map.shape
     floor = est.min_confidence * H * W
-    Kt = torch.as_tensor(K, dtype=feature_map.dtype)
+    dev = feature_map.device
+    Kt = torch.as_tensor(K, dtype=feature_map.dtype, device=dev)
     scores = {
         m.name: ImageScores.compute(feature_map, m.vertex_features, m.clutter) for m in models
     }
@@ -290,7 +301,7 @@ def estimate(
                                 coarse, grid, scorer=scorer, explained=explained,
                                 min_peaks=0 if found else coarse.min_peaks)  # fmt: skip
             for p in props:
-                pose = torch.tensor(p.cam_from_obj, dtype=feature_map.dtype)
+                pose = torch.tensor(p.cam_from_obj, dtype=feature_map.dtype, device=dev)
                 h = _Hypothesis(model, scores[model.name], pose, p.score, float("inf"),
                                 hid=n_made, round=round_index)  # fmt: skip
                 n_made += 1
@@ -333,7 +344,7 @@ def estimate(
             trace.note("dropped", h, reason="confidence" if conf < floor else "no_mask")
             continue
         trace.note("final", h, confidence=round(conf, 4))
-        out.append(Estimate(h.model.name, h.pose.detach().double().numpy(), conf, m.numpy(),
-                            h.coarse_score, {"loss": h.loss}))  # fmt: skip
+        out.append(Estimate(h.model.name, h.pose.detach().cpu().double().numpy(), conf,
+                            m.cpu().numpy(), h.coarse_score, {"loss": h.loss}))  # fmt: skip
     out.sort(key=lambda e: -e.score)
     return out

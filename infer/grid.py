@@ -92,9 +92,14 @@ def build_cache(
     K: np.ndarray,
     width: int,
     cache_dir: Path | None = None,
+    device: torch.device | str = "cpu",
 ) -> PoseCache:
     """The vertex cache of a category mesh and grid for feature maps of this camera shape
-    (K (3, 3) of a map `width` pixels wide); loaded from `cache_dir` when present there."""
+    (K (3, 3) of a map `width` pixels wide); loaded from `cache_dir` when present there.
+
+    device: where the projections and z-buffers of a cache not on disk are computed (the
+    estimator passes the model's); the cache itself is numpy, on the host and on disk, the
+    same whichever device made it (float64 throughout, offsets stored as float32)."""
     fxw, fyw = fov_bucket(K[0, 0] / width), fov_bucket(K[1, 1] / width)
     path = None
     if cache_dir is not None:
@@ -113,24 +118,26 @@ def build_cache(
     # for the biggest size, so that visibility is self-occlusion only (the in-map test depends
     # on the location and is made when scoring).
     side = int(3 * W * max(1.0, float(sizes.max())))
+    dev = torch.device(device)
     Kc = torch.tensor([[fx, 0.0, (side - 1) / 2], [0.0, fy, (side - 1) / 2], [0.0, 0.0, 1.0]],
-                      dtype=torch.float64)  # fmt: skip
+                      dtype=torch.float64, device=dev)  # fmt: skip
     Rs = np.stack([pascal3d.rotation_from_angles(*a) for a in angles])  # (R, 3, 3)
-    verts = torch.tensor(mesh.vertices, dtype=torch.float64)
-    faces = torch.tensor(mesh.faces)
+    verts = torch.tensor(mesh.vertices, dtype=torch.float64, device=dev)
+    faces = torch.tensor(mesh.faces, device=dev)
+    focal = torch.tensor([fx, fy], dtype=torch.float64, device=dev)
     n_r, n_d, V = len(Rs), len(distances), len(mesh.vertices)
     offsets = np.zeros((n_r, n_d, V, 2), np.float32)
     visible = np.zeros((n_r, n_d, V), bool)
     for k, d in enumerate(distances):
         for r0 in range(0, n_r, 128):
-            R = torch.tensor(Rs[r0 : r0 + 128])
-            t = torch.tensor([0.0, 0.0, d], dtype=torch.float64).expand(len(R), 3)
+            R = torch.tensor(Rs[r0 : r0 + 128], device=dev)
+            t = torch.tensor([0.0, 0.0, d], dtype=torch.float64, device=dev).expand(len(R), 3)
             vc = transform_points(R, t, verts)
             frag = rasterize(vc, faces, Kc, (side, side), cull_backfaces=True)
             vis = vertex_visibility(vc, faces, Kc, (side, side), frag)
-            uv = vc[..., :2] / vc[..., 2:3] * torch.tensor([fx, fy], dtype=torch.float64)
-            offsets[r0 : r0 + 128, k] = (uv / W).numpy()
-            visible[r0 : r0 + 128, k] = vis.numpy()
+            uv = vc[..., :2] / vc[..., 2:3] * focal
+            offsets[r0 : r0 + 128, k] = (uv / W).cpu().numpy()
+            visible[r0 : r0 + 128, k] = vis.cpu().numpy()
     cache = PoseCache(angles, sizes, offsets, visible, fxw, fyw, mesh.diameter)
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)

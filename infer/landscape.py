@@ -34,11 +34,13 @@ DIMENSIONS = {
 
 
 def loss_landscape(scores: ImageScores, mesh, K_feat: np.ndarray, cam_from_obj: np.ndarray):
-    """{dimension: (offsets (N,), losses (N,))} around cam_from_obj (4, 4) on one image."""
+    """{dimension: (offsets (N,), losses (N,))} around cam_from_obj (4, 4) on one image,
+    rendered on the device of its scores."""
     vp = pascal3d.from_cam_from_obj(cam_from_obj, K_feat)
-    verts = torch.as_tensor(mesh.vertices, dtype=torch.float32)
-    faces = torch.as_tensor(mesh.faces)
-    Kt = torch.as_tensor(K_feat, dtype=torch.float32)
+    dev = scores.vertex_scores.device
+    verts = torch.as_tensor(mesh.vertices, dtype=torch.float32, device=dev)
+    faces = torch.as_tensor(mesh.faces, device=dev)
+    Kt = torch.as_tensor(K_feat, dtype=torch.float32, device=dev)
     out = {}
     for dim, (offsets, _) in DIMENSIONS.items():
         poses = []
@@ -50,10 +52,10 @@ def loss_landscape(scores: ImageScores, mesh, K_feat: np.ndarray, cam_from_obj: 
             else:
                 v = dataclasses.replace(vp, **{dim: getattr(vp, dim) + o})
             poses.append(pascal3d.to_cam_from_obj(v, K_feat))
-        T = torch.tensor(np.stack(poses), dtype=torch.float32)
+        T = torch.tensor(np.stack(poses), dtype=torch.float32, device=dev)
         with torch.no_grad():
             vc = transform_points(T[:, :3, :3], T[:, :3, 3], verts)
-            losses = render_and_compare_loss(scores, vc, faces, Kt).numpy()
+            losses = render_and_compare_loss(scores, vc, faces, Kt).cpu().numpy()
         out[dim] = (offsets, losses)
     return out
 

@@ -11,12 +11,21 @@ canvas the image is fitted into), or the training canvas. The network is fully c
 so it need not see the training canvas: on the demo's 320 x 240 renders (trained fitted into
 192 x 256, i.e. at scale 0.8) inference at scale 1.0 raised L0 accuracy at pi/6 from 0.71 to
 0.95, because the objects cover more stride-8 cells (docs/results.md).
+
+Device: the network, the category models (vertex features, clutter), the feature map and with
+them the coarse caches, scoring, refinement and pixel competition all live on the predictor's
+device, through the same code on a CPU or a GPU; the image goes there as uint8 and the
+estimates come back as numpy. `autocast: bf16` runs the network's forward pass in bfloat16
+autocast (the feature map is float32 either way). `predict_many` runs the network on batches
+of images that share a canvas.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -36,8 +45,9 @@ def _ceil_to(x: int, m: int) -> int:
 
 @dataclass
 class Prepared:
-    """An image ready for the estimator: feature map (C, h, w), its K (3, 3), the canvas
-    scale s and offset (left, top) mapping image pixels u to canvas pixels s u + left."""
+    """An image ready for the estimator: feature map (C, h, w) on the predictor's device, its
+    K (3, 3), the canvas scale s and offset (left, top) mapping image pixels u to canvas
+    pixels s u + left; seconds: its share of the time to fit it and run the network."""
 
     feature_map: torch.Tensor
     K_feat: np.ndarray
@@ -63,15 +73,16 @@ class Predictor:
         self.length_unit = loaded.length_unit
         self.canvas = tuple(self.config.image_size or self.train_config.data.image_size)
         cache_dir = self.config.cache_path()
-        self.models = []
+        self.models = []  # on self.device, where the bank was loaded
         for name in self.bank.categories:
             nm = self.bank[name]
             self.models.append(
                 CategoryModel(
-                    name, nm.cuboid(), nm.vertex_features.detach().float().cpu(),
-                    nm.clutter_mean.detach().float().cpu(), cache_dir,
+                    name, nm.cuboid(), nm.vertex_features.detach().float(),
+                    nm.clutter_mean.detach().float(), cache_dir,
                 )
             )  # fmt: skip
+        self._host_models: list[CategoryModel] | None = None
 
     @property
     def categories(self) -> list[str]:
@@ -87,9 +98,8 @@ class Predictor:
             _ceil_to(round(width * s), CANVAS_MULTIPLE),
         )
 
-    def prepare(self, rgb: np.ndarray, K: np.ndarray) -> Prepared:
-        """Fit an RGB uint8 image (H, W, 3) into the canvas and compute its feature map."""
-        t0 = time.perf_counter()
+    def _fit(self, rgb: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, tuple]:
+        """(canvas uint8 (Hc, Wc, 3), feature-map K, scale, offset) of an RGB image."""
         img = LabelledImage(rgb, np.asarray(K, float), [], None, None)
         Hc, Wc = self.canvas_for(img.height, img.width)
         s = self.config.image_scale or min(Wc / img.width, Hc / img.height)
@@ -99,11 +109,72 @@ class Predictor:
         left, top = (Wc - w) // 2, (Hc - h) // 2
         if (w, h) != (Wc, Hc):
             img = imageops.pad(img, left, top, Wc - w - left, Hc - h - top)
-        x = torch.from_numpy(np.ascontiguousarray(img.rgb)).permute(2, 0, 1)[None].float() / 255.0
-        with torch.no_grad():
-            fmap = self.net(self.net.normalize(x.to(self.device)))[0].float().cpu()
         K_feat = self._feature_intrinsics(img.K, (Hc, Wc), self.net.stride)
-        return Prepared(fmap, K_feat, w / rgb.shape[1], (left, top), time.perf_counter() - t0)
+        return np.ascontiguousarray(img.rgb), K_feat, w / rgb.shape[1], (left, top)
+
+    def _autocast(self):
+        """The network's precision context (config.autocast)."""
+        if self.config.autocast == "bf16":
+            return torch.autocast(self.device.type, dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    def _features(self, canvases: np.ndarray) -> torch.Tensor:
+        """Feature maps (N, C, h, w) float32 on the device of uint8 canvases (N, Hc, Wc, 3)."""
+        x = torch.from_numpy(canvases).to(self.device)  # uint8 to the device: 4x less to move
+        # NCHW contiguous: the layout the network always saw (a channels-last view of the
+        # canvas would take other convolution kernels, and change the features in float32's
+        # last bits)
+        x = (x.permute(0, 3, 1, 2).float() / 255.0).contiguous()
+        with torch.no_grad(), self._autocast():
+            fmap = self.net(self.net.normalize(x)).float()
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)  # so that the timing is the network's
+        return fmap
+
+    def prepare(self, rgb: np.ndarray, K: np.ndarray) -> Prepared:
+        """Fit an RGB uint8 image (H, W, 3) into the canvas and compute its feature map."""
+        t0 = time.perf_counter()
+        canvas, K_feat, scale, offset = self._fit(rgb, K)
+        fmap = self._features(canvas[None])[0]
+        return Prepared(fmap, K_feat, scale, offset, time.perf_counter() - t0)
+
+    def prepare_many(
+        self, images: Sequence[tuple[np.ndarray, np.ndarray]], batch_size: int = 8
+    ) -> list[Prepared]:
+        """`prepare` of several (rgb, K): images that share a canvas go through the network
+        together, up to batch_size at a time; each Prepared's seconds is its fitting time plus
+        its share of its batch's network time. In order."""
+        t_fit, fitted = [], []
+        for rgb, K in images:
+            t0 = time.perf_counter()
+            fitted.append(self._fit(rgb, K))
+            t_fit.append(time.perf_counter() - t0)
+        groups: dict[tuple[int, ...], list[int]] = {}
+        for i, f in enumerate(fitted):
+            groups.setdefault(f[0].shape, []).append(i)
+        out: list[Prepared | None] = [None] * len(fitted)
+        for ids in groups.values():
+            for b0 in range(0, len(ids), max(1, batch_size)):
+                chunk = ids[b0 : b0 + max(1, batch_size)]
+                t0 = time.perf_counter()
+                fmaps = self._features(np.stack([fitted[i][0] for i in chunk]))
+                share = (time.perf_counter() - t0) / len(chunk)
+                for j, i in enumerate(chunk):
+                    _, K_feat, scale, offset = fitted[i]
+                    out[i] = Prepared(fmaps[j], K_feat, scale, offset, t_fit[i] + share)
+        return [p for p in out if p is not None]
+
+    def on_host(self, prep: Prepared) -> tuple[Prepared, list[CategoryModel]]:
+        """The prepared image and the category models with their tensors on the host, for
+        numpy consumers (infer.overlays); the same objects when the predictor is on the CPU."""
+        if self.device.type == "cpu":
+            return prep, self.models
+        if self._host_models is None:
+            self._host_models = [
+                CategoryModel(m.name, m.mesh, m.vertex_features.cpu(), m.clutter.cpu())
+                for m in self.models
+            ]
+        return replace(prep, feature_map=prep.feature_map.cpu()), self._host_models
 
     def box_proposals(self, prep: Prepared, boxes: dict[str, list[list[float]]]):
         """Proposals at the centres of 2D boxes [x, y, w, h] (image pixels), per category."""
@@ -135,7 +206,15 @@ class Predictor:
         dataset's unit) and {"features": s, "estimate": s, "prepared": Prepared}; boxes: 2D
         boxes per category to start from instead of the coarse search; trace: see
         infer.estimate.Trace (default: records nothing)."""
-        prep = self.prepare(rgb, K)
+        return self.predict_prepared(self.prepare(rgb, K), boxes, trace)
+
+    def predict_prepared(
+        self,
+        prep: Prepared,
+        boxes: dict[str, list[list[float]]] | None = None,
+        trace: Trace | NullTrace = NULL_TRACE,
+    ) -> tuple[list[Estimate], dict]:
+        """`predict` of an image already prepared (`prepare`, `prepare_many`)."""
         t0 = time.perf_counter()
         init = self.box_proposals(prep, boxes) if boxes is not None else None
         ests = estimate(
@@ -146,3 +225,11 @@ class Predictor:
             "estimate": time.perf_counter() - t0,
             "prepared": prep,
         }
+
+    def predict_many(
+        self, images: Sequence[tuple[np.ndarray, np.ndarray]], batch_size: int = 8
+    ) -> list[tuple[list[Estimate], dict]]:
+        """`predict` of several (rgb, K), the network run on batches (`prepare_many`); the
+        estimator works image by image (all hypotheses of an image and category in one
+        batch)."""
+        return [self.predict_prepared(p) for p in self.prepare_many(images, batch_size)]

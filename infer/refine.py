@@ -7,6 +7,10 @@ initial value: R = exp(omega) R0 (omega axis-angle in the camera frame, radians)
 object origin t = d * ray(u, v) with (u, v) its feature-map pixel and d its distance, so that
 Adam's per-step size (lr) means about lr radians, lr * UV_SCALE pixels and a factor exp(lr) in
 distance for every object, near or far.
+
+Device-agnostic: everything runs on the device of the image's scores (ImageScores), CPU or GPU,
+through the same code; every tensor made here is made there, and one host read per step (the
+loss history and the early-stop total together) is all the loop waits for.
 """
 
 from __future__ import annotations
@@ -49,13 +53,14 @@ class ImageScores:
     def compute(
         cls, feature_map: torch.Tensor, vertex_features: torch.Tensor, clutter: torch.Tensor
     ) -> ImageScores:
-        """From a feature map (C, H, W), vertex features (V, C) and the clutter mean (C,)."""
+        """From a feature map (C, H, W), vertex features (V, C) and the clutter mean (C,), on
+        the feature map's device."""
         C, H, W = feature_map.shape
         check_tensor(vertex_features, "vertex_features", (None, C))
         check_tensor(clutter, "clutter", (C,))
         f = feature_map.reshape(C, H * W)
-        vf = vertex_features.to(f.dtype)
-        return cls(vf @ f, clutter.to(f.dtype) @ f, (H, W))
+        vf = vertex_features.to(f.device, f.dtype)
+        return cls(vf @ f, clutter.to(f.device, f.dtype) @ f, (H, W))
 
 
 def object_scores(scores: ImageScores, verts_cam, faces, K):
@@ -126,28 +131,33 @@ def refine(
     stones = list(cfg.milestones if milestones is None else milestones)
     check_tensor(cam_from_obj_init, "cam_from_obj_init", (None, 4, 4))
     B = cam_from_obj_init.shape[0]
-    dt = scores.vertex_scores.dtype
-    R0 = cam_from_obj_init[:, :3, :3].to(dt)
-    t0 = cam_from_obj_init[:, :3, 3].to(dt)
+    dt, dev = scores.vertex_scores.dtype, scores.vertex_scores.device
+    R0 = cam_from_obj_init[:, :3, :3].to(dev, dt)
+    t0 = cam_from_obj_init[:, :3, 3].to(dev, dt)
+    K = K.to(dev)
+    verts, faces = verts.to(dev), faces.to(dev)
+    if pixel_mask is not None:
+        pixel_mask = pixel_mask.to(dev)
     if bool((t0[:, 2] <= 0).any()):
         raise ValueError("cam_from_obj_init: expected every object in front of the camera")
     Kinv = torch.linalg.inv(K.to(dt))
     uv0 = (t0 @ K.to(dt).T)[:, :2] / t0[:, 2:3]
     logd0 = t0.norm(dim=1).log()
-    omega = torch.zeros(B, 3, dtype=dt, requires_grad=True)
-    duv = torch.zeros(B, 2, dtype=dt, requires_grad=True)
-    dlogd = torch.zeros(B, dtype=dt, requires_grad=True)
+    omega = torch.zeros(B, 3, dtype=dt, device=dev, requires_grad=True)
+    duv = torch.zeros(B, 2, dtype=dt, device=dev, requires_grad=True)
+    dlogd = torch.zeros(B, dtype=dt, device=dev, requires_grad=True)
+    ones = torch.ones(B, 1, dtype=dt, device=dev)
     opt = torch.optim.Adam([omega, duv, dlogd], lr=cfg.lr, betas=cfg.betas)
     sched = torch.optim.lr_scheduler.MultiStepLR(opt, stones, cfg.gamma)
 
     def pose():
         R = axis_angle_to_matrix(omega) @ R0
         uv = uv0 + UV_SCALE * duv
-        ray = torch.cat([uv, torch.ones(B, 1, dtype=dt)], 1) @ Kinv.T
+        ray = torch.cat([uv, ones], 1) @ Kinv.T
         t = ray / ray.norm(dim=1, keepdim=True) * (logd0 + dlogd).exp()[:, None]
         return R, t
 
-    best_loss = torch.full((B,), float("inf"), dtype=dt)
+    best_loss = torch.full((B,), float("inf"), dtype=dt, device=dev)
     best_R, best_t = R0.clone(), t0.clone()
     history: list[float] = []
     last_improvement, reference_best = 0, float("inf")
@@ -160,19 +170,20 @@ def refine(
             best_loss = torch.where(better, loss, best_loss)
             best_R = torch.where(better[:, None, None], R, best_R)
             best_t = torch.where(better[:, None], t, best_t)
-        history.append(float(loss.detach().mean()))
+            # one host read per step: the mean loss (history) and the summed best (early stop)
+            mean_loss, total_best = torch.stack([loss.mean(), best_loss.sum()]).tolist()
+        history.append(mean_loss)
         opt.zero_grad()
         loss.sum().backward()
         opt.step()
         sched.step()
-        total_best = float(best_loss.sum())
         if step in stones:
             last_improvement = step  # a smaller lr gets a fresh `patience` to improve
         if total_best < reference_best - cfg.tol * B:
             reference_best, last_improvement = total_best, step
         elif step - last_improvement >= cfg.patience and step > min(stones, default=0):
             break
-    out = torch.zeros(B, 4, 4, dtype=dt)
+    out = torch.zeros(B, 4, 4, dtype=dt, device=dev)
     out[:, :3, :3] = best_R
     out[:, :3, 3] = best_t
     out[:, 3, 3] = 1.0

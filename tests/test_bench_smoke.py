@@ -103,10 +103,12 @@ def test_infer_speed_bench_smoke():
     _check(out, {"bench": str, "machine": str, "cpus": int, "torch_threads": int,
                  "date": DATE, "features_s": POS, "coarse_cache_build_s": POS, "coarse_s": POS,
                  "coarse_grid": ("ints", 6), **per_object, "fine_steps": int,
-                 "pipeline_s_per_object_3obj": POS})  # fmt: skip
+                 "pipeline_s_per_object_3obj": POS, "estimate_s_3obj": POS,
+                 "estimate_s_per_object_3obj": POS})  # fmt: skip
     assert out["bench"] == "infer_speed" and all(g > 0 for g in out["coarse_grid"])
     whole = (out["features_s"] + out["coarse_s"]) / 3 + out["fine_batched_s_per_object_3obj"]
     assert out["pipeline_s_per_object_3obj"] == pytest.approx(whole)
+    assert out["estimate_s_per_object_3obj"] == pytest.approx(out["estimate_s_3obj"] / 3)
 
 
 @pytest.mark.slow
@@ -161,3 +163,40 @@ def test_transfer_bench_smoke():
     for s in out["sets"].values():
         assert s["images"] >= 1 and s["per_level"]["L0"]["n"] >= 1
     assert out["ood_L0_mean"] == out["sets"]["roll"]["per_level"]["L0"]["acc_pi6"]
+
+
+@pytest.mark.slow
+def test_gpu_bench_quick(tmp_path):
+    """bench/gpu.sh --quick: one JSON line with every section (the CPU half where there is no
+    CUDA device, saying so) and its Markdown summary; Cycles skipped with a message when bpy
+    is absent."""
+    import os
+
+    md = tmp_path / "gpu.md"
+    res = subprocess.run(["bash", "bench/gpu.sh", "--quick", "--md", str(md)], cwd=ROOT,
+                         capture_output=True, text=True, timeout=600,
+                         env={**os.environ, "PY": sys.executable})  # fmt: skip
+    assert res.returncode == 0, res.stderr[-3000:]
+    lines = [ln for ln in res.stdout.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("{"), res.stdout[-2000:]
+    out = json.loads(lines[0])
+    device = {"s_per_image": POS, "s_per_object": POS, "estimates": int,
+              "median_rot_err_deg": NUM, "acc_5deg": NUM}  # fmt: skip
+    _check(out, {"bench": str, "date": DATE, "seconds": POS,
+                 "machine": {"cpus": int, "torch": str, "gpu": "str?"},
+                 "rasterizer": {"cpu": {"fast_ms_per_pose_b8_40x56": POS}},
+                 "inference": {"estimator": {"images": int, "objects": int, "cpu": device},
+                               "backbones": {"cpu_yaml": {"cpu": {"s_per_image_b1_none": POS,
+                                                                  "s_per_image_b1_bf16": POS}}},
+                               "pipeline": {"cpu_yaml_cpu": {"s_per_image": POS,
+                                                             "s_per_object": POS}}},
+                 "train": {"images_per_s": POS, "steps": int, "val_acc": NUM},
+                 "cycles": {"section_s": NUM}})  # fmt: skip
+    assert out["bench"] == "gpu" and out["quick"] is True and isinstance(out["cuda"], bool)
+    assert out["train"]["checkpoint_loads_on_cpu"] is True
+    if not out["cuda"]:
+        assert "CPU half" in out["note"] and out["machine"]["gpu"] is None
+    if "skipped" not in out["cycles"]:
+        assert out["cycles"]["cpu"]["s_per_scene"] > 0, out["cycles"]
+    text = md.read_text()
+    assert text.startswith("# GPU benchmark") and "## inference" in text

@@ -233,8 +233,20 @@ class OptimConfig:
     schedule: str = _f("cosine", "cosine | constant (after warm-up)")
     min_lr_ratio: float = _f(0.05, "cosine floor as a share of lr")
     clip_grad_norm: float = _f(5.0, "clip the gradient norm (0: off)")
-    amp: bool = _f(True, "mixed precision (float16 autocast + grad scaling), CUDA only")
+    amp: bool = _f(
+        True,
+        "mixed precision: the network's forward pass in amp_dtype autocast (on CUDA; with "
+        "bfloat16 on the CPU too)",
+    )
+    amp_dtype: str = _f(
+        "float16",
+        "float16 (with gradient scaling; CUDA only: on the CPU amp stays off) | bfloat16 (no "
+        "scaling needed; CUDA or CPU)",
+    )
 
+
+#: the autocast dtypes of `optim.amp_dtype`
+AMP_DTYPES = ("float16", "bfloat16")
 
 #: what `device` accepts
 DEVICES = "auto | cpu | cuda | cuda:N"
@@ -300,6 +312,10 @@ class TrainConfig:
             raise ConfigError(f"optim.optimizer: expected adam | adamw, got {o.optimizer!r}")
         if o.schedule not in ("cosine", "constant"):
             raise ConfigError(f"optim.schedule: expected cosine | constant, got {o.schedule!r}")
+        if o.amp_dtype not in AMP_DTYPES:
+            raise ConfigError(
+                f"optim.amp_dtype: expected {' | '.join(AMP_DTYPES)}, got {o.amp_dtype!r}"
+            )
         for name in ("batch_size", "accumulate", "max_steps"):
             if getattr(o, name) < 1:
                 raise ConfigError(f"optim.{name}: expected >= 1, got {getattr(o, name)}")

@@ -854,13 +854,17 @@ def _worker_init(_worker_id: int) -> None:
     cv2.setNumThreads(1)
 
 
-def make_loader(dataset: ObjectSampleDataset, batches, workers: int) -> DataLoader:
-    """A DataLoader over `batches` (a StepSampler or a list of SampleKey lists), in order."""
+def make_loader(
+    dataset: ObjectSampleDataset, batches, workers: int, pin_memory: bool = False
+) -> DataLoader:
+    """A DataLoader over `batches` (a StepSampler or a list of SampleKey lists), in order;
+    pin_memory: batches in page-locked memory (for asynchronous copies to a GPU)."""
     return DataLoader(
         dataset,
         batch_sampler=batches,
         num_workers=int(workers),
         collate_fn=collate,
+        pin_memory=bool(pin_memory),
         worker_init_fn=_worker_init if workers > 0 else None,
         persistent_workers=False,
         prefetch_factor=2 if workers > 0 else None,

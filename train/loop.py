@@ -110,6 +110,9 @@ def check_resume_config(saved: dict, cfg: TrainConfig, where: str) -> None:
     """ConfigError listing fields that differ from the checkpoint's config (other than
     RESUME_OVERRIDABLE): a resumed run must be the same run."""
     a, b = _flat(saved), _flat(to_dict(cfg))
+    # a key newer than the checkpoint counts as its default there (the run used the default)
+    defaults = _flat(to_dict(TrainConfig()))
+    a = {**{k: v for k, v in defaults.items() if k not in a and k in b}, **a}
     diff = sorted(
         k for k in set(a) | set(b) if k not in RESUME_OVERRIDABLE and a.get(k) != b.get(k)
     )
@@ -247,13 +250,16 @@ def train(
     optimizer = opt_cls(
         params, lr=o.lr, betas=tuple(o.betas), weight_decay=o.weight_decay, foreach=True
     )
-    use_amp = o.amp and device.type == "cuda"
-    scaler = torch.amp.GradScaler(device.type, enabled=use_amp)
+    # Mixed precision: float16 autocast with gradient scaling on CUDA, or bfloat16 autocast
+    # (float32's range: no scaling) on CUDA or the CPU.
+    amp_dtype = torch.bfloat16 if o.amp_dtype == "bfloat16" else torch.float16
+    use_amp = o.amp and (device.type == "cuda" or amp_dtype == torch.bfloat16)
+    scaler = torch.amp.GradScaler(device.type, enabled=use_amp and amp_dtype == torch.float16)
     start_step = 0
     if saved is not None:
         net.load_state_dict(saved["model"])
         optimizer.load_state_dict(saved["optimizer"])
-        if use_amp and saved.get("scaler"):
+        if scaler.is_enabled() and saved.get("scaler"):
             scaler.load_state_dict(saved["scaler"])
         start_step = int(saved["step"])
     model = net
@@ -269,7 +275,9 @@ def train(
     sampler = StepSampler(
         index, o.batch_size, o.accumulate, start_step, end_step, cfg.seed, dist.rank
     )
-    loader = make_loader(train_set, sampler, cfg.data.workers)
+    # page-locked batches on CUDA, so that the copies to the GPU overlap the compute
+    pin = device.type == "cuda"
+    loader = make_loader(train_set, sampler, cfg.data.workers, pin_memory=pin)
 
     # ---- outputs (rank 0)
     writer = csv_file = csv_writer = pbar = None
@@ -320,7 +328,9 @@ def train(
         if val_batches is None:  # fixed samples: load once
             groups = [val_keys[i : i + o.batch_size] for i in range(0, len(val_keys), o.batch_size)]
             val_batches = [b for b in make_loader(val_set, groups, cfg.data.workers) if b]
-        return correspondence_accuracy(net, bank, val_batches, neighbours, amp=use_amp)
+        return correspondence_accuracy(
+            net, bank, val_batches, neighbours, amp=use_amp, amp_dtype=amp_dtype
+        )
 
     def checkpoint(step: int) -> Path:
         return save_checkpoint(
@@ -375,14 +385,16 @@ def train(
                 last_micro = micro == o.accumulate - 1
                 sync = model.no_sync() if dist.distributed and not last_micro else nullcontext()
                 with sync:
-                    with torch.autocast(device.type, dtype=torch.float16, enabled=use_amp):
+                    with torch.autocast(device.type, dtype=amp_dtype, enabled=use_amp):
                         feats = model(net.normalize(images))  # (B, D, H/8, W/8)
                     feats = feats.float()
-                    vertex_f = sample_at_pixels(feats, batch["uv"].to(device), (H, W))
-                    bg_f = sample_at_pixels(feats, batch["bg_uv"].to(device), (H, W))
-                    visible = batch["visible"].to(device)
-                    category = batch["category"].to(device)
-                    bg_valid = batch["bg_valid"].to(device)
+                    uv = batch["uv"].to(device, non_blocking=True)
+                    bg_uv = batch["bg_uv"].to(device, non_blocking=True)
+                    vertex_f = sample_at_pixels(feats, uv, (H, W))
+                    bg_f = sample_at_pixels(feats, bg_uv, (H, W))
+                    visible = batch["visible"].to(device, non_blocking=True)
+                    category = batch["category"].to(device, non_blocking=True)
+                    bg_valid = batch["bg_valid"].to(device, non_blocking=True)
                     memories = [
                         (bank[c].vertex_features, bank[c].clutter, neighbours[i])
                         for i, c in enumerate(bank.categories)

@@ -24,9 +24,11 @@ def correspondence_accuracy(
     batches: Iterable[dict[str, torch.Tensor]],
     neighbours: list[torch.Tensor],
     amp: bool = False,
+    amp_dtype: torch.dtype = torch.float16,
 ) -> dict[str, float]:
     """{acc, acc_near, n_vertices, n_images} over collated batches (train.data.collate);
-    neighbours[c] (V_c, V_c) bool as in the loss. The model is put in eval mode and back."""
+    neighbours[c] (V_c, V_c) bool as in the loss; amp: the forward pass in amp_dtype
+    autocast. The model is put in eval mode and back."""
     was_training = model.training
     model.eval()
     device = next(model.parameters()).device
@@ -37,7 +39,7 @@ def correspondence_accuracy(
             if not batch:
                 continue
             img = batch["image"].to(device, non_blocking=True).float() / 255.0
-            with torch.autocast(device.type, dtype=torch.float16, enabled=amp):
+            with torch.autocast(device.type, dtype=amp_dtype, enabled=amp):
                 feats = model(model.normalize(img))
             H, W = img.shape[-2:]
             f = sample_at_pixels(feats.float(), batch["uv"].to(device), (H, W))  # (B, Vmax, C)

@@ -63,11 +63,9 @@ def _check_inputs(verts_cam, faces, K, image_size):
         raise ValueError("faces: expected at least one face, got (0, 3)")
     if faces.is_floating_point():
         raise ValueError(f"faces: expected an integer tensor, got {faces.dtype}")
-    if int(faces.min()) < 0 or int(faces.max()) >= V:
-        raise ValueError(
-            f"faces: expected vertex indices in [0, {V - 1}], "
-            f"got [{int(faces.min())}, {int(faces.max())}]"
-        )
+    lo, hi = torch.stack(torch.aminmax(faces)).tolist()  # one host read (a GPU waits once)
+    if lo < 0 or hi >= V:
+        raise ValueError(f"faces: expected vertex indices in [0, {V - 1}], got [{lo}, {hi}]")
     if isinstance(K, torch.Tensor) and K.ndim == 2:
         check_tensor(K, "K", (3, 3))
         K = K.expand(B, 3, 3)
@@ -191,7 +189,8 @@ def _select_faces(tri_uv, tri_z, H, W, z_near, cull_backfaces) -> torch.Tensor:
     total = int(counts.sum())
     if total == 0:
         return pix_to_face.reshape(B, H, W)
-    owner = torch.repeat_interleave(torch.arange(len(counts), device=dev), counts)
+    ids = torch.arange(len(counts), device=dev)
+    owner = torch.repeat_interleave(ids, counts, output_size=total)
     start = torch.cumsum(counts, 0) - counts
     local = torch.arange(total, device=dev) - start[owner]
     bw = size[owner, 0]

@@ -54,6 +54,7 @@ KEYS = {
     "image_size": tuple[int, int] | None,
     "image_scale": float | None,
     "cache_dir": str | None,
+    "autocast": "Literal['none', 'bf16']",
 }
 
 
@@ -119,6 +120,7 @@ def test_a_key_that_would_be_ignored_is_an_error(tmp_path, text, key):
         ("estimate:\n  duplicate_iou: 1.5\n", "estimate.duplicate_iou", "1.5"),
         ("image_size: [200, 256]\n", "image_size", r"\[200, 256\]"),
         ("image_scale: 0\n", "image_scale", "0"),
+        ("autocast: fp8\n", "autocast", "'fp8'"),
     ],
 )
 def test_a_bad_value_names_file_key_expected_and_value(tmp_path, text, where, got):
