@@ -1,8 +1,11 @@
 """Benchmark of `c2f synth`: scenes per minute with exact labels and occlusion control against
 bare Cycles renders of the same scenes, measured in the same run; and resident memory of one
-Blender worker over many scenes. Prints one JSON line.
+Blender worker over many scenes; with --ladders N, occlusion ladders against independent
+single-level scenes of the same seeds (wall time), and the share of ladders kept at their
+first layout attempt in the physical and stress layouts. Prints one JSON line.
 
-    python bench/synth_throughput.py [--scenes 10] [--memory-scenes 200] [--smoke]
+    python bench/synth_throughput.py [--scenes 10] [--memory-scenes 200] [--ladders N]
+                                     [--ladder-resolution WxH] [--smoke]
 """
 
 from __future__ import annotations
@@ -71,13 +74,44 @@ def _join(pool) -> None:
     pool.join()
 
 
+def ladder_phase(base: dict, n: int, workers: int, tmp: Path) -> dict:
+    """Ladders of levels 0-3 (physical and stress layouts) and, for the physical one, the same
+    scenes rendered as four independent single-level splits: wall times and first-try shares."""
+    out: dict = {"ladders": n}
+    for layout in ("physical", "stress"):
+        cfg = load_config(None, {**base, "layout": layout, "occlusion.level": "ladder"})
+        t0 = time.perf_counter()
+        s = run(cfg, tmp / f"ladder_{layout}", n, 0, workers, split="ladder", progress=False)
+        out[f"{layout}_ladder_wall_s"] = time.perf_counter() - t0
+        out[f"{layout}_kept_share"] = s.rendered / n
+        out[f"{layout}_first_try_share"] = s.first_attempt / n
+        out[f"{layout}_dropped_at_level"] = s.dropped_at_level
+    t0 = time.perf_counter()
+    singles = 0
+    for level in ("0", "1", "2", "3"):
+        cfg = load_config(None, {**base, "layout": "physical", "occlusion.level": level})
+        s = run(cfg, tmp / "singles", n, 0, workers, split=f"l{level}", progress=False)
+        singles += s.rendered
+    out["independent_wall_s"] = time.perf_counter() - t0
+    out["independent_scenes"] = singles
+    out["ladder_over_independent"] = out["physical_ladder_wall_s"] / out["independent_wall_s"]
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", type=int, default=10)
     ap.add_argument("--memory-scenes", type=int, default=200)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--ladders", type=int, default=0, help="ladder phase: N ladders (0: skip)")
+    ap.add_argument("--ladder-resolution", default="640x480", help="WxH of the ladder phase")
     ap.add_argument("--smoke", action="store_true", help="160x120, 4 spp, few scenes")
     args = ap.parse_args()
+    w, h = (int(v) for v in args.ladder_resolution.lower().split("x"))
+    ladder_base = {"targets_per_scene": (1, 3), "resolution": (w, h), "samples": 16}
+    if args.smoke:
+        ladder_base.update(resolution=(160, 120), samples=4)
+        args.ladders = max(args.ladders, 1)
     overrides = {"targets_per_scene": (3, 3), "occlusion.level": "mixed"}
     if args.smoke:
         overrides.update(resolution=(160, 120), samples=4)
@@ -103,6 +137,9 @@ def main() -> None:
             pool.map(_bare_worker, [(cfg, 0, c, str(Path(tmp) / "bare"), threads) for c in chunks])
             _join(pool)
         bare_wall = time.perf_counter() - t0
+        if args.ladders:
+            out.update(ladder_phase(ladder_base, args.ladders, args.workers, Path(tmp)))
+            out["ladder_resolution"] = list(ladder_base["resolution"])
         mem_cfg = load_config(None, {"resolution": (160, 120), "samples": 1,
                                      "targets_per_scene": (2, 2)})  # fmt: skip
         with ctx.Pool(1) as pool:

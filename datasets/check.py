@@ -5,7 +5,8 @@ What is checked, per file (each problem is a `Defect` naming the file, relative 
 * dataset.json and every label JSON parse and validate (posecore.records readers: a missing
   field, a non-finite number, a non-orthonormal rotation, a truncated file all raise a
   RecordError naming the file and field); models/models_info.json matches the PLY files and
-  their bounds; every obj_id of a label is in dataset.json and its category agrees.
+  their bounds; every obj_id of a label is in dataset.json and its category agrees (and, in
+  a c2f synth dataset, has its model).
 * Per image: the rgb file exists and decodes; K is a pinhole matrix; depth (when present) has
   the image size, finite values >= 0; a BOP depth PNG (depth/<im_id>.png, when present) is
   16-bit single-channel of the image size and, times scene_camera.json's depth_scale, gives
@@ -187,6 +188,8 @@ class _Checker:
         self.min_iou = min_iou
         self.min_coverage = MIN_CUBOID_COVERAGE
         self.meshes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        #: obj_ids listed in models/models_info.json
+        self.model_ids: set[int] = set()
         self.cuboids: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         #: the per-image kinds dataset.json declares (required), or None (undeclared)
         self.declared: frozenset[str] | None = None
@@ -316,6 +319,7 @@ class _Checker:
                 continue
             obj_id = int(key)
             listed.add(obj_id)
+            self.model_ids.add(obj_id)
             if self.info is not None and obj_id not in self.info.models:
                 self.defect(info_path, f"{where}: obj_id {obj_id} is not in dataset.json models")
             need = ["diameter"] + [f"{p}_{a}" for p in ("min", "size") for a in "xyz"]
@@ -561,6 +565,19 @@ class _Checker:
                 f"{where}.category: {obj.c2f.category!r} but dataset.json says obj_id "
                 f"{obj.obj_id} is {model.category!r}",
             )
+        if (
+            model is not None
+            and isinstance(self.info.generator, dict)
+            and self.info.generator.get("name") == "c2f synth"
+            and obj.cam_from_obj is not None
+            and obj.obj_id not in self.model_ids
+            and not records.model_path(self.root, obj.obj_id).is_file()
+        ):  # c2f synth writes a model of every obj_id it labels (scaled instances included)
+            self.defect(
+                scene / "scene_gt.json",
+                f"{where}.obj_id: {obj.obj_id} has no model (models/obj_{obj.obj_id:06d}.ply "
+                "and its models_info.json entry)",
+            )
 
     def _check_pose(self, scene: Path, where: str, obj: ObjectRecord, K: np.ndarray) -> None:
         gt_file = scene / "scene_gt.json"
@@ -709,8 +726,9 @@ class _Checker:
         kind, (v, f) = found
         T = obj.cam_from_obj
         assert T is not None
-        # c2f synth renders occluders as scaled copies of their models: BOP poses are rigid,
-        # so the scale is in scene_gt_c2f (extra "scale"), applied in the model's own frame.
+        # c2f synth renders occluders as scaled copies of their models. It now writes each as
+        # a model of its own (scale 1.0 here); datasets written before keep the pool model
+        # with the scale in scene_gt_c2f (extra "scale"), applied in the model's own frame.
         scale = float(obj.c2f.extra.get("scale", 1.0)) if obj.c2f is not None else 1.0
         v_cam = (v * scale) @ T[:3, :3].T + T[:3, 3]
         H, W = full.shape

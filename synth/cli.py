@@ -3,6 +3,7 @@
     c2f synth --config configs/synth/X.yaml --out DIR [--scenes N] [--seed S] [--workers W]
               [--split NAME] [--resolution WxH] [--samples SPP] [--categories a,b]
               [--occlusion-level 0|1|2|3|mixed|none|ladder] [--shard I/N]
+              [--device cpu|gpu|auto]
 
 Re-running with the same arguments resumes: finished scenes are kept, unfinished ones redone.
 Loads no torch; bpy only in the worker processes.
@@ -72,7 +73,14 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", required=True, help="dataset folder (created or resumed)")
     ap.add_argument("--scenes", type=int, default=10, help="number of scenes (default 10)")
     ap.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
-    ap.add_argument("--workers", type=int, default=2, help="Blender worker processes")
+    ap.add_argument(
+        "--workers", type=int, help="Blender worker processes (default 2 on --device cpu, else 1)"
+    )
+    ap.add_argument(
+        "--device", choices=["cpu", "gpu", "auto"], default="cpu",
+        help="Cycles device: cpu (default), gpu (OptiX, else CUDA; an error without one) or "
+        "auto (the GPU when Cycles sees one); labels are exact on either",
+    )  # fmt: skip
     ap.add_argument("--split", default="train", help="split folder name (default train)")
     ap.add_argument("--resolution", type=_resolution, help="WxH, overrides the config")
     ap.add_argument("--samples", type=int, help="Cycles samples per pixel, overrides")
@@ -92,6 +100,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.scenes < 0:
         print("c2f synth: --scenes: expected >= 0", file=sys.stderr)
         return 2
+    if args.workers is None:  # one Blender process per GPU, two sharing the CPU cores
+        args.workers = 2 if args.device == "cpu" else 1
     if args.workers < 1:
         print("c2f synth: --workers: expected >= 1", file=sys.stderr)
         return 2
@@ -109,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             summary = run(
                 cfg, args.out, args.scenes, args.seed, args.workers, args.split, args.shard,
-                progress=not args.quiet,
+                progress=not args.quiet, device=args.device,
             )  # fmt: skip
         except WorkerDied as exc:
             print(f"c2f synth: {exc}", file=sys.stderr)

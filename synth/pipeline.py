@@ -271,6 +271,7 @@ def _init_worker(
     threads: int,
     parent_pid: int | None = None,
     tmp_root: str | None = None,
+    device: str = "cpu",
 ) -> None:
     # The parent alone handles Ctrl-C (the terminal sends SIGINT to the whole process group)
     # and stops its workers itself; a worker must not die with a traceback of its own.
@@ -281,11 +282,16 @@ def _init_worker(
         _use_tmpdir(Path(tmp_root) / str(os.getpid()))
     silence_stdout()
     from posecore.textures import TextureSource
-    from synth.blender import passes  # noqa: F401  (imports bpy: worker processes only)
+    from synth.blender import passes  # (imports bpy: worker processes only)
     from synth.sampler import bundled_hdris
     from synth.templates import load_template
 
+    try:
+        render_device = passes.resolve_device(device)
+    except ValueError as exc:  # reported by the first scene (an initializer error breaks the pool)
+        render_device = DeviceUnavailable(str(exc))
     _WORKER.update(
+        device=render_device,
         cfg=cfg,
         base_seed=base_seed,
         out=Path(out),
@@ -306,6 +312,8 @@ def _render_one(scene_id: int):
     from synth.sampler import sample_scene
 
     w = _WORKER
+    if isinstance(w["device"], Exception):
+        raise w["device"]
     t0 = time.perf_counter()
     result = SceneResult(scene_id, False, reason="no layout met the occlusion levels")
     for attempt in range(MAX_LAYOUTS):
@@ -313,7 +321,9 @@ def _render_one(scene_id: int):
             w["cfg"], w["pool"], w["template"], w["hdris"], w["base_seed"], scene_id, attempt
         )
         out_dir = records.scene_dir(w["out"], w["split"], scene_id)
-        result = render_scene(spec, out_dir, w["textures"], w["cfg"].image_format, w["threads"])
+        result = render_scene(
+            spec, out_dir, w["textures"], w["cfg"].image_format, w["threads"], w["device"]
+        )
         bscene.purge_orphans()
         if result.ok:
             break
@@ -322,6 +332,25 @@ def _render_one(scene_id: int):
 
 
 # ------------------------------------------------------------------------- parent process
+
+
+class DeviceUnavailable(Exception):
+    """--device gpu where Cycles sees no GPU: raised by a worker's first scene, bad input."""
+
+
+def probe_device(preference: str) -> str:
+    """ "cpu" or "gpu" for --device auto|cpu|gpu, asked of Cycles in a child process (this one
+    never imports bpy) before anything is written; ValueError for gpu without a GPU."""
+    if preference == "cpu":
+        return "cpu"
+    import subprocess
+
+    code = "from synth.blender.passes import resolve_device as r; print(r('auto'))"
+    run_ = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    found = run_.stdout.strip().splitlines()[-1:] == ["GPU"]
+    if preference == "gpu" and not found:
+        raise ValueError("--device gpu: Cycles sees no OptiX or CUDA device; use cpu or auto")
+    return "gpu" if found else "cpu"
 
 
 class WorkerDied(RuntimeError):
@@ -506,6 +535,7 @@ def run(
     split: str = "train",
     shard: tuple[int, int] = (0, 1),
     progress: bool = True,
+    device: str = "cpu",
 ) -> Summary:
     """Render scenes [0, scenes) of this shard into `out`; returns the summary.
 
@@ -519,6 +549,7 @@ def run(
     t_start = time.perf_counter()
     out = Path(out)
     check_split(split)
+    device = probe_device(device)
     pool = build_pool(cfg, base_seed)
     prepare_out(out, cfg, pool, base_seed, split)
     split_dir = out / split
@@ -560,7 +591,16 @@ def run(
                     max_workers=max(1, workers),
                     mp_context=mp.get_context("spawn"),
                     initializer=_init_worker,
-                    initargs=(cfg, base_seed, str(out), split, threads, os.getpid(), str(tmp_root)),
+                    initargs=(
+                        cfg,
+                        base_seed,
+                        str(out),
+                        split,
+                        threads,
+                        os.getpid(),
+                        str(tmp_root),
+                        device,
+                    ),  # fmt: skip
                 )
                 futures = {executor.submit(_render_one, sid): sid for sid in todo[c0 : c0 + chunk]}
                 for fut in as_completed(futures):
@@ -571,6 +611,8 @@ def run(
                             f"a Blender worker died while rendering scene {futures[fut]}; "
                             "finished scenes are kept: re-run the same command to resume"
                         ) from None
+                    except DeviceUnavailable as exc:  # bad input: --device (exit 2)
+                        raise ValueError(str(exc)) from None
                     except Exception as exc:  # a failed run (exit 1), never "bad input"
                         raise RuntimeError(f"scene {futures[fut]} failed: {exc!r}") from exc
                     if res.ok:

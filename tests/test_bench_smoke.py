@@ -145,6 +145,11 @@ def test_synth_throughput_bench_smoke():
     assert out["full_over_bare"] == pytest.approx(out["full_wall_s"] / out["bare_wall_s"])
     assert out["worker_total_over_rgb"] >= 1.0  # the RGB stage is a part of the total
     assert {"total", "rgb"} <= set(out["stage_s_per_scene"])
+    for layout in ("physical", "stress"):
+        assert 0 <= out[f"{layout}_first_try_share"] <= out[f"{layout}_kept_share"] <= 1
+    assert out["ladder_over_independent"] == pytest.approx(
+        out["physical_ladder_wall_s"] / out["independent_wall_s"]
+    )
 
 
 @pytest.mark.slow

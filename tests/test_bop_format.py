@@ -119,7 +119,10 @@ def bop_problems(root: Path) -> list[str]:
         if not np.allclose([lo, size], want, atol=1e-2):  # both in mm
             bad.append(f"{ply.name}: bounds {lo, size} vs models_info {want}")
     for p in models.iterdir():
-        if not (re.fullmatch(rf"obj_{ID6}\.ply", p.name) or p.name == "models_info.json"):
+        # BOP's template obj_{obj_id:06d}.ply: 6 digits, more for obj_ids from 10^6 (c2f
+        # synth's scaled instances)
+        m = re.fullmatch(r"obj_(\d{6,})\.ply", p.name)
+        if not (m and p.name == f"obj_{int(m[1]):06d}.ply" or p.name == "models_info.json"):
             bad.append(f"models/{p.name}: not a BOP model file name")
     scenes = [s for split in root.iterdir() if split.is_dir() and split.name != "models"
               for s in split.iterdir()]  # fmt: skip

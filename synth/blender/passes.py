@@ -32,11 +32,45 @@ class LabelPass:
     depth: np.ndarray
 
 
-def configure_engine(threads: int) -> None:
-    """Cycles on the CPU with reduced bounces and the Standard view transform."""
+#: GPU backends of Cycles in order of preference (OptiX: NVIDIA RTX cores; CUDA: any NVIDIA)
+GPU_BACKENDS = ("OPTIX", "CUDA")
+
+
+def gpu_backend() -> tuple[str, list[str]] | None:
+    """Enable the first Cycles GPU backend that sees a device: (backend, device names), or
+    None when Cycles sees no OptiX or CUDA device (the CPU is then the only choice)."""
+    prefs = bpy.context.preferences.addons["cycles"].preferences
+    for kind in GPU_BACKENDS:
+        try:
+            prefs.compute_device_type = kind
+        except TypeError:  # a backend this build of Cycles does not have
+            continue
+        prefs.get_devices()
+        found = [d for d in prefs.devices if d.type == kind]
+        if found:
+            for d in prefs.devices:
+                d.use = d.type == kind
+            return kind, [d.name for d in found]
+    return None
+
+
+def resolve_device(preference: str) -> str:
+    """ "CPU" or "GPU" for `c2f synth --device auto|cpu|gpu` (ValueError for gpu without one)."""
+    if preference == "cpu":
+        return "CPU"
+    found = gpu_backend()
+    if found is None and preference == "gpu":
+        raise ValueError("--device gpu: Cycles sees no OptiX or CUDA device; use cpu or auto")
+    return "CPU" if found is None else "GPU"
+
+
+def configure_engine(threads: int, device: str = "CPU") -> None:
+    """Cycles on `device` ("CPU", or "GPU" after resolve_device enabled a backend) with
+    reduced bounces and the Standard view transform. The label passes are the same rays on
+    either device (1 sample, 0.01 px filter): their ids and depths do not depend on it."""
     scene = bpy.context.scene
     scene.render.engine = "CYCLES"
-    scene.cycles.device = "CPU"
+    scene.cycles.device = device
     scene.render.threads_mode = "FIXED"
     scene.render.threads = max(1, int(threads))
     scene.view_settings.view_transform = "Standard"

@@ -66,7 +66,7 @@ def _footprint_radius(obj: ObjectSpec) -> float:
 class SceneRenderer:
     """Holds the Blender objects of one scene while it is labelled and rendered."""
 
-    def __init__(self, spec: SceneSpec, textures, tmpdir: str, threads: int):
+    def __init__(self, spec: SceneSpec, textures, tmpdir: str, threads: int, device: str = "CPU"):
         self.spec = spec
         self.tmpdir = tmpdir
         self.K = np.asarray(spec.K, float)
@@ -74,7 +74,7 @@ class SceneRenderer:
         self.world_from_cam = np.asarray(spec.world_from_cam, float)
         self.cam_from_world = se3.invert(self.world_from_cam)
         self.objs = bscene.build_scene(spec, textures)
-        passes.configure_engine(threads)
+        passes.configure_engine(threads, device)
         self.by_gt = {o.gt_id: o for o in spec.objects}
         self.n_passes = 0
 
@@ -372,7 +372,12 @@ def _search_levels(
 
 
 def render_scene(
-    spec: SceneSpec, out_scene_dir: Path, textures, image_format: str, threads: int = 1
+    spec: SceneSpec,
+    out_scene_dir: Path,
+    textures,
+    image_format: str,
+    threads: int = 1,
+    device: str = "CPU",
 ) -> SceneResult:
     """Render, label and write one scene attempt: one image, or one per level of a ladder
     (spec.ladder: the targets' silhouettes are rendered once, each image's occluders placed
@@ -383,7 +388,7 @@ def render_scene(
     timer = _Timer()
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="c2f_labels_") as tmpdir:
-        r = SceneRenderer(spec, textures, tmpdir, threads)
+        r = SceneRenderer(spec, textures, tmpdir, threads, device)
         timer.add("build", t0)
         t = time.perf_counter()
         targets = spec.targets()

@@ -150,6 +150,12 @@ def test_ladder_pixels_change_only_near_the_occluders(ladders):
             assert len(gt[str(im)]) > len(gt["0"])
 
 
+def _source(gt: dict, c2f: dict) -> dict:
+    """A scene_gt entry with the pool model (and scale) that a scaled instance was made of."""
+    return {**gt, "obj_id": c2f.get("source_obj_id", gt["obj_id"]),
+            "source_scale": c2f.get("source_scale", c2f["scale"])}  # fmt: skip
+
+
 @pytest.mark.bpy
 def test_ladder_image_is_the_single_level_scene_of_the_same_seed(ladders):
     compared = 0
@@ -164,7 +170,14 @@ def test_ladder_image_is_the_single_level_scene_of_the_same_seed(ladders):
             assert np.array_equal(a, b), (scene.name, lvl)
             gt_a = json.loads((scene / "scene_gt.json").read_text())[str(lvl)]
             gt_b = json.loads((single / "scene_gt.json").read_text())["0"]
-            assert gt_a == gt_b
+            # a scaled occluder is a model of its own per split, scene and object
+            # (synth.pipeline.scaled_obj_id): the same scaled model under another obj_id
+            a = [_source(g, c) for g, c in zip(gt_a, _c2f(scene)[str(lvl)], strict=True)]
+            b = [_source(g, c) for g, c in zip(gt_b, _c2f(single)["0"], strict=True)]
+            assert a == b
+            for ga, gb in zip(gt_a, gt_b, strict=True):
+                ply_a = records.model_path(ladders, ga["obj_id"]).read_bytes()
+                assert ply_a == records.model_path(ladders, gb["obj_id"]).read_bytes()
             compared += 1
     assert compared >= 2
 
