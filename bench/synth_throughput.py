@@ -112,7 +112,9 @@ def main() -> None:
     if args.smoke:
         ladder_base.update(resolution=(160, 120), samples=4)
         args.ladders = max(args.ladders, 1)
-    overrides = {"targets_per_scene": (3, 3), "occlusion.level": "mixed"}
+    # The stress layout, as the figures of before: the physical one's cost is measured by
+    # the ladder phase (about 2x the time per kept scene at 3 targets, mixed levels, 2026-12-16)
+    overrides = {"targets_per_scene": (3, 3), "occlusion.level": "mixed", "layout": "stress"}
     if args.smoke:
         overrides.update(resolution=(160, 120), samples=4)
         args.scenes, args.memory_scenes = 2, 6
