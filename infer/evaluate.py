@@ -2,7 +2,7 @@
 and per occlusion level; JSON, a Markdown table and a plot of accuracy against level.
 
     c2f eval --pred PRED.json --gt DIR [--out METRICS.json] [--split S]
-             [--rot-threshold RAD] [--add-threshold 0.1d|LENGTH] [--trace TRACE.json]
+             [--rot-threshold RAD] [--add-threshold LENGTH|0.1d] [--trace TRACE.json]
 
 --trace (from `c2f infer --trace`) adds, per level, the stage of the estimator where each
 target's right answer was lost (infer.trace).
@@ -20,9 +20,9 @@ unit. A category whose dataset.json `symmetry` is "z2" or "zinf" is scored modul
 error and ADD-S, posecore.metrics), in the matching, the accuracies and mAP alike.
 
 mAP (posecore.metrics.mean_average_precision): a true positive needs rotation error below
---rot-threshold (radians, default pi/3) and ADD below --add-threshold: `0.1d` (the default) =
-0.1 x the category's diameter, a plain number = a length in the dataset's unit (dataset.json
-`length_unit`; before this option took a share, the default was 5.0 units). The JSON's
+--rot-threshold (radians, default pi/3) and ADD below --add-threshold: a plain number = a
+length in the dataset's unit (dataset.json `length_unit`; default 5.0, the paper's rule), `0.1d`
+= 0.1 x the category's diameter. `map_01d` is always the mAP at ADD < 0.1d (strict). The JSON's
 `thresholds` states the rule, its unit and the length it means per category.
 
 mAP per occlusion level L (`per_level[L].map`, mean over the categories with a target at L):
@@ -82,8 +82,11 @@ from infer.paths import check_output_file
 from posecore import metrics, records
 from posecore.cuboid import add_keypoints, diagonal
 
-#: The mAP's default ADD threshold: a share of the category diameter.
-DEFAULT_ADD_THRESHOLD = "0.1d"
+#: The mAP's default ADD threshold: the paper's 5.0 in the dataset's length unit (5 m on our
+#: data, about one car length; a loose rule in which the rotation matters most). `map_01d` is
+#: the same mAP at the strict ADD < 0.1 x the category diameter, reported beside it.
+DEFAULT_ADD_THRESHOLD = "5.0"
+STRICT_ADD_THRESHOLD = "0.1d"
 #: The accuracies of the ladder curve: name -> rotation-error threshold (radians).
 ACC_THRESHOLDS = {"acc_pi6": math.pi / 6, "acc_pi18": math.pi / 18}
 BOOTSTRAP_RESAMPLES = 2000
@@ -180,7 +183,7 @@ def evaluate(
                         key, frame, requested, by_image[key], info, kps, sym, dets, gts
                     )
 
-    def ap(cat: str, level: int | None = None) -> float:
+    def ap(cat: str, level: int | None = None, add: AddThreshold = add_thr) -> float:
         """The category's AP; with a level, on the images holding a target of that level,
         the targets of other levels ignored (module docstring)."""
         g, d = [g for g, _ in gts[cat]], dets[cat]
@@ -189,16 +192,17 @@ def evaluate(
             g = [metrics.GroundTruth(gt.image, gt.cam_from_obj, lv != level)
                  for gt, lv in gts[cat] if gt.image in ims]  # fmt: skip
             d = [x for x in d if x.image in ims]
-        thr = add_thr.length(diam[cat])
+        thr = add.length(diam[cat])
         return metrics.mean_average_precision(d, g, kps[cat], rot_threshold, thr, sym[cat])
 
     def group(objs: list[MatchedObject], cats: set[str], level: int | None = None) -> dict:
         s = metrics.summarize(
             [m.rot_err for m in objs], [m.add for m in objs], [m.diameter for m in objs]
         )
-        aps = [ap(c, level) for c in sorted(cats) if gts[c]]
-        aps = [a for a in aps if not math.isnan(a)]
-        s["map"] = float(np.mean(aps)) if aps else float("nan")
+        for key, add in (("map", add_thr), ("map_01d", parse_add_threshold(STRICT_ADD_THRESHOLD))):
+            aps = [ap(c, level, add) for c in sorted(cats) if gts[c]]
+            aps = [a for a in aps if not math.isnan(a)]
+            s[key] = float(np.mean(aps)) if aps else float("nan")
         return s
 
     cats = {m.category for m in matched}
@@ -393,7 +397,8 @@ def _cluster_bootstrap(clusters: list[np.ndarray]) -> tuple[np.ndarray, tuple | 
 def markdown_table(result: dict) -> str:
     """The metrics as Markdown: a table per group (per_level rows with their mAP), the mAP's
     thresholds with units, and the ladder tables when present."""
-    cols = ["n", "acc_pi6", "acc_pi18", "median_rot_err_deg", "median_add", "add_01d", "map"]
+    cols = ["n", "acc_pi6", "acc_pi18", "median_rot_err_deg", "median_add", "add_01d", "map",
+            "map_01d"]  # fmt: skip
     lines = ["| group | " + " | ".join(cols) + " |", "| --- " * (len(cols) + 1) + "|"]
 
     def f(v) -> str:
@@ -482,9 +487,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--add-threshold",
         default=DEFAULT_ADD_THRESHOLD,
-        metavar="0.1d|LENGTH",
-        help="mAP's ADD threshold: 0.1d = 0.1 x the category diameter (cuboid diagonal; the "
-        "default), or a plain number = a length in the dataset's unit (the old default: 5.0)",
+        metavar="LENGTH|0.1d",
+        help="mAP's ADD threshold: a length in the dataset's unit (default 5.0, the paper's "
+        "rule), or 0.1d = 0.1 x the category diameter (cuboid diagonal); map_01d is always "
+        "reported beside it",
     )
     ap.add_argument("--trace", help="trace from c2f infer --trace: where answers were lost")
     args = ap.parse_args(argv)

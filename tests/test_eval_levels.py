@@ -65,7 +65,7 @@ def _levels_case(tmp_path):
 
 
 def test_map_per_level_ignores_the_other_levels_targets(tmp_path):
-    res = evaluate(_levels_case(tmp_path), tmp_path / "ds")
+    res = evaluate(_levels_case(tmp_path), tmp_path / "ds", add_threshold="0.1d")
     # Overall, 4 positives: TP TP FP FP TP -> PR (1/4, 1) (2/4, 1) (2/4, 2/3) (2/4, 1/2)
     # (3/4, 3/5): AP = 2/4 x 1 + 1/4 x 3/5.
     assert res["overall"]["map"] == pytest.approx(0.5 + 0.25 * 0.6)
@@ -79,7 +79,7 @@ def test_map_per_level_ignores_the_other_levels_targets(tmp_path):
     assert res["per_level"]["1"]["n"] == 2 and res["per_level"]["1"]["acc_pi6"] == 0.5
     assert "ladder" not in res  # no ladder data
     table = markdown_table(res)
-    assert "| L0 | 2 | 1.000 | 1.000 |" in table and table.count("0.833") == 1
+    assert "| L0 | 2 | 1.000 | 1.000 |" in table and table.count("0.833") == 2  # map, map_01d
 
 
 def test_map_ignored_ground_truth_rules():
@@ -129,14 +129,17 @@ def test_add_threshold_share_of_diameter_or_length(tmp_path, threshold, map_, va
     assert th["map_rot"] == pytest.approx(math.pi / 3) and th["map_rot_unit"] == "rad"
 
 
-def test_cli_default_is_a_tenth_of_the_diameter_and_says_so(tmp_path, capsys):
-    pred = _one_target(tmp_path, 0.3)
+def test_cli_default_is_the_papers_5_units_beside_the_strict_tenth_of_the_diameter(
+    tmp_path, capsys
+):
+    pred = _one_target(tmp_path, 0.6)  # 0.6 m: inside 5.0 m, outside 0.1 x 4.69 m
     out = tmp_path / "m.json"
     assert eval_main(["--pred", str(pred), "--gt", str(tmp_path / "ds"), "--out", str(out)]) == 0
     m = json.loads(out.read_text())
-    assert m["overall"]["map"] == 1.0 and m["thresholds"]["map_add_unit"] == "diameter"
+    assert m["overall"]["map"] == 1.0 and m["thresholds"]["map_add_unit"] == "m"
+    assert m["thresholds"]["map_add"] == 5.0 and m["overall"]["map_01d"] == 0.0
     md = out.with_suffix(".md").read_text()
-    assert "ADD < 0.1 x the category diameter (car 0.469 m)" in md
+    assert "ADD < 5 m" in md or "ADD < 5.0 m" in md
     assert "rotation error < 60.0 deg" in md
     capsys.readouterr()
     args = ["--pred", str(pred), "--gt", str(tmp_path / "ds"), "--out", str(out)]
