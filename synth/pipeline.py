@@ -43,6 +43,9 @@ from synth.pool import ModelPool, build_mesh, build_pool
 from synth.spec import SceneResult
 
 MAX_LAYOUTS = 3
+#: layouts tried for an occlusion ladder, which must meet four levels at once; a failed layout
+#: costs label passes only (the RGB images are rendered once every level is met)
+MAX_LADDER_LAYOUTS = 8
 GENERATOR_NAME = "c2f synth"
 #: version of the scene sampling (synth.sampler): 2 draws every occluder set from a stream of
 #: its own (occlusion ladders); a dataset of another version is never resumed or extended,
@@ -316,7 +319,8 @@ def _render_one(scene_id: int):
         raise w["device"]
     t0 = time.perf_counter()
     result = SceneResult(scene_id, False, reason="no layout met the occlusion levels")
-    for attempt in range(MAX_LAYOUTS):
+    layouts = MAX_LAYOUTS if w["cfg"].occlusion.level != "ladder" else MAX_LADDER_LAYOUTS
+    for attempt in range(layouts):
         spec = sample_scene(
             w["cfg"], w["pool"], w["template"], w["hdris"], w["base_seed"], scene_id, attempt
         )
