@@ -179,6 +179,14 @@ def _rest_rotations(key, v_bytes, f_bytes, v_shape, f_shape) -> tuple[np.ndarray
     return rots or (np.eye(3),)
 
 
+def footprint_radius(points: np.ndarray, centre: np.ndarray | None = None) -> float:
+    """Radius of the footprint circle of points (N, 3) in world axes (z up): the largest
+    horizontal distance from `centre` (its x, y; default the middle of the points' x-y box)."""
+    flat = np.asarray(points, float)[:, :2]
+    mid = (flat.min(axis=0) + flat.max(axis=0)) / 2 if centre is None else np.asarray(centre)[:2]
+    return float(np.linalg.norm(flat - mid, axis=1).max())
+
+
 def ground_pose(
     placement: Placement,
     world_from_cam: np.ndarray,
@@ -209,8 +217,7 @@ def ground_pose(
     side = np.array([-n[1], n[0], 0.0]) * (1.0 if math.cos(placement.phi) >= 0 else -1.0)
     R = se3.rotation_about("z", placement.yaw) @ rest
     turned = vertices @ R.T
-    flat = turned[:, :2] - (turned[:, :2].min(axis=0) + turned[:, :2].max(axis=0)) / 2
-    flat_radius = float(np.linalg.norm(flat, axis=1).max())  # footprint circle at scale 1
+    flat_radius = footprint_radius(turned)  # at scale 1
     lam = float(np.clip(placement.lam, 0.1, 0.98))
     for _ in range(2):  # lam only falls, and the scale with it: the clearance only grows
         scale = placement.size * lam * target_radius / mesh_radius
@@ -227,16 +234,47 @@ def ground_pose(
     return se3.make_transform(R, t), float(scale)
 
 
+class CollisionWorld:
+    """Meshes kept between collision queries (trimesh's CollisionManager on FCL): an object's
+    bounding-volume hierarchy is built once per (name, key), e.g. per scale, and a later
+    `set` with the same key only moves it; the occlusion search asks again after every step."""
+
+    def __init__(self) -> None:
+        self._manager = trimesh.collision.CollisionManager()
+        self._keys: dict[str, object] = {}
+
+    def set(self, name: str, vertices, faces, world_from_obj, key: object = None) -> None:
+        """Place object `name`: vertices (N, 3) already scaled, faces (F, 3), world_from_obj
+        (4, 4); the mesh is rebuilt only when `key` differs from its last one."""
+        T = np.asarray(world_from_obj, float)
+        if name in self._keys and self._keys[name] == key:
+            self._manager.set_transform(name, T)
+            return
+        if name in self._keys:
+            self._manager.remove_object(name)
+        self._manager.add_object(name, trimesh.Trimesh(vertices, faces, process=False), T)
+        self._keys[name] = key
+
+    def keep_only(self, names: set[str]) -> None:
+        """Drop the objects not named (e.g. a ladder's occluders of other images)."""
+        for name in [n for n in self._keys if n not in names]:
+            self._manager.remove_object(name)
+            del self._keys[name]
+
+    def pairs(self) -> set:
+        """Pairs of names of objects whose meshes interpenetrate. Touching counts only where
+        FCL reports contact; the ground is not an object here."""
+        hit, names = self._manager.in_collision_internal(return_names=True)
+        return set(names) if hit else set()
+
+
 def colliding_pairs(objects: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]) -> set:
-    """Pairs of names of objects whose meshes interpenetrate (trimesh's CollisionManager on
-    FCL). objects: (name, vertices (N, 3) already scaled, faces (F, 3), world_from_obj (4, 4)).
-    Touching at a point or face counts only where FCL reports contact, so objects standing on
-    the ground are never tested against it (the ground is not an object here)."""
-    manager = trimesh.collision.CollisionManager()
+    """Pairs of names of objects whose meshes interpenetrate, asked once. objects: (name,
+    vertices (N, 3) already scaled, faces (F, 3), world_from_obj (4, 4))."""
+    world = CollisionWorld()
     for name, v, f, T in objects:
-        manager.add_object(name, trimesh.Trimesh(v, f, process=False), transform=np.asarray(T))
-    hit, names = manager.in_collision_internal(return_names=True)
-    return set(names) if hit else set()
+        world.set(name, v, f, T)
+    return world.pairs()
 
 
 def bisect_offset(coverage, goal: float, hi: float, iters: int = 12) -> float:

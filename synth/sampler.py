@@ -34,7 +34,8 @@ import numpy as np
 from posecore import se3
 from synth.config import SynthConfig
 from synth.materials import kelvin_rgb
-from synth.pool import GENERIC_CATEGORY, ModelPool, PoolEntry
+from synth.occluder_placement import footprint_radius, rest_rotations
+from synth.pool import GENERIC_CATEGORY, ModelPool, PoolEntry, build_mesh
 from synth.spec import BackdropSpec, BodySpec, LightSpec, MaterialSpec, ObjectSpec, SceneSpec
 from synth.templates import TemplateInfo
 
@@ -313,9 +314,6 @@ def _distractors(
     lo, hi = cfg.distractors
     if hi == 0:
         return []
-    from synth.occluder_placement import rest_rotations
-    from synth.pool import build_mesh
-
     rng = aspect_rng(seed, "distractors")
     count = int(rng.integers(lo, hi + 1))
     cands = [e for c, es in pool.by_category.items() if c not in cfg.categories for e in es]
@@ -347,7 +345,7 @@ def _distractors(
              else np.eye(3)) @ rest  # fmt: skip
         pts = built.vertices * scale @ R.T
         mid = (pts.min(0) + pts.max(0)) / 2
-        r_flat = float(np.linalg.norm(pts[:, :2] - mid[:2], axis=1).max())
+        r_flat = footprint_radius(pts)
         for _ in range(20):
             depth = far + r_flat + rng.uniform(0.0, 1.0) * dist
             across = rng.uniform(-0.8, 0.8) * depth * math.tan(fov / 2)

@@ -25,9 +25,10 @@ from posecore.records import C2FInfo, CameraRecord, FrameRecord, ObjectRecord
 from synth.blender import passes
 from synth.blender import scene as bscene
 from synth.occluder_placement import (
+    CollisionWorld,
     Placement,
     bisect_offset,
-    colliding_pairs,
+    footprint_radius,
     ground_pose,
     hull_mask,
     measure,
@@ -55,12 +56,12 @@ def _mesh_centre_radius(obj: ObjectSpec) -> tuple[np.ndarray, float]:
 
 
 def _footprint_radius(obj: ObjectSpec) -> float:
-    """Radius (metres) of the object's footprint circle on the ground about its mesh centre."""
+    """Radius (metres) of the object's footprint circle on the ground about its mesh centre
+    (the centre `SceneRenderer.place` aims occluders at)."""
     built = build_mesh(obj.source)
     centre, _ = _mesh_centre_radius(obj)
     R = np.asarray(obj.world_from_obj)[:3, :3]
-    flat = ((built.vertices - centre) * obj.scale @ R.T)[:, :2]
-    return float(np.linalg.norm(flat, axis=1).max())
+    return footprint_radius((built.vertices - centre) * obj.scale @ R.T, np.zeros(2))
 
 
 class SceneRenderer:
@@ -77,6 +78,7 @@ class SceneRenderer:
         passes.configure_engine(threads, device)
         self.by_gt = {o.gt_id: o for o in spec.objects}
         self.n_passes = 0
+        self._collision_world = CollisionWorld()  # physical layouts: meshes kept between checks
 
     # ---------------------------------------------------------------- label passes
     def label_pass(self, K=None, width=None, height=None, only=None) -> passes.LabelPass:
@@ -211,12 +213,15 @@ class SceneRenderer:
     def collisions(self, objects: list[ObjectSpec]) -> set[int]:
         """gt_ids of the occluders to move so that no two meshes among `objects`
         interpenetrate: of each colliding pair, the occluder (the later one of two)."""
-        items = []
         for o in objects:
             built = build_mesh(o.source)
-            items.append((str(o.gt_id), built.vertices * o.scale, built.faces, o.world_from_obj))
+            self._collision_world.set(
+                str(o.gt_id), built.vertices * o.scale, built.faces, o.world_from_obj,
+                key=float(o.scale),
+            )  # fmt: skip
+        self._collision_world.keep_only({str(o.gt_id) for o in objects})
         move = set()
-        for pair in colliding_pairs(items):
+        for pair in self._collision_world.pairs():
             a, b = sorted(int(name) for name in pair)
             # targets and distractors are placed clear of each other by the sampler
             movable = [g for g in (b, a) if self.by_gt[g].role == "occluder"]
@@ -233,9 +238,10 @@ class SceneRenderer:
 
 @dataclass
 class ImageLabels:
-    """The verified occlusion of one image of a scene: its objects (targets first, then its
-    occluders; the image's gt_id of each is its index here), the exact label pass, every
-    object's full silhouette and the occlusion figures (keyed by the spec's gt_id)."""
+    """The verified occlusion of one image of a scene: its objects (targets first, then the
+    distractors, then its occluders; the image's gt_id of each is its index here), the exact
+    label pass, every object's full silhouette and the occlusion figures (keyed by the spec's
+    gt_id)."""
 
     image: int
     objects: list[ObjectSpec]

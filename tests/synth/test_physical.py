@@ -119,7 +119,8 @@ def test_physical_objects_touch_the_ground_and_never_interpenetrate(physical):
                         meshes[o.obj_id] = trimesh.load(records.model_path(physical, o.obj_id))
                     m = meshes[o.obj_id]
                     scale = extras[str(frame.im_id)][k]["scale"]
-                    roles.add((o.c2f.role, o.c2f.category))
+                    aimed = "aimed_at" in extras[str(frame.im_id)][k]  # placed as an occluder
+                    roles.add((o.c2f.role, o.c2f.category, aimed))
                     # BOP units (mm) -> metres, then the instance scale in the model frame
                     v = np.asarray(m.vertices) / 1000.0 * scale
                     world_from_obj = world_from_cam @ o.cam_from_obj
@@ -129,8 +130,9 @@ def test_physical_objects_touch_the_ground_and_never_interpenetrate(physical):
                 assert not colliding_pairs(items), (scene.name, frame.im_id)
                 checked += 1
     assert checked >= 3
-    assert ("distractor", "generic") in roles or any(r == "distractor" for r, _ in roles)
-    assert ("occluder", "car") in roles or ("target", "car") in roles
+    assert any(role == "distractor" for role, _, _ in roles)
+    # cars placed as occluders of cars, labelled occluder or (visible enough) target
+    assert any(cat == "car" and aimed for _, cat, aimed in roles)
 
 
 def test_distractors_have_their_own_stream_and_stand_clear():
