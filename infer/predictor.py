@@ -16,8 +16,8 @@ Device: the network, the category models (vertex features, clutter), the feature
 them the coarse caches, scoring, refinement and pixel competition all live on the predictor's
 device, through the same code on a CPU or a GPU; the image goes there as uint8 and the
 estimates come back as numpy. `autocast: bf16` runs the network's forward pass in bfloat16
-autocast (the feature map is float32 either way). `predict_many` runs the network on batches
-of images that share a canvas.
+autocast (the feature map is float32 either way). `prepare_many` runs the network on batches
+of images that share a canvas (then `predict_prepared` per image).
 """
 
 from __future__ import annotations
@@ -225,11 +225,3 @@ class Predictor:
             "estimate": time.perf_counter() - t0,
             "prepared": prep,
         }
-
-    def predict_many(
-        self, images: Sequence[tuple[np.ndarray, np.ndarray]], batch_size: int = 8
-    ) -> list[tuple[list[Estimate], dict]]:
-        """`predict` of several (rgb, K), the network run on batches (`prepare_many`); the
-        estimator works image by image (all hypotheses of an image and category in one
-        batch)."""
-        return [self.predict_prepared(p) for p in self.prepare_many(images, batch_size)]
