@@ -9,9 +9,11 @@ skipped when a re-run finds it finished (DIR/stages.json):
     2. synth-test    held-out test splits test_L0 .. test_L3 (configs/synth/demo_test.yaml):
                      the same scenes (seed) at every level, only the occluders differ
     3. train         configs/train/cpu.yaml (scale augmentation on the fly), steps from --minutes
-    4. infer         coarse-to-fine with multi-object reasoning on the test splits (+ overlays)
-    5. eval          metrics per occlusion level
-    6. report        DIR/report.md: the table, the accuracy-vs-occlusion plot, overlays, times
+    4. synth-val     validation splits val_L0 .. val_L3 (demo_test.yaml, another seed)
+       calibrate     `c2f calibrate` on them: the estimates' probabilities (infer/calibrate.py)
+    5. infer         coarse-to-fine with multi-object reasoning on the test splits (+ overlays)
+    6. eval          metrics per occlusion level
+    7. report        DIR/report.md: the table, the accuracy-vs-occlusion plot, overlays, times
 
 The numbers in the report come from this run. --closed-loop runs the renderer + refinement
 closed loop instead (no training).
@@ -102,23 +104,29 @@ class Stages:
         for cmd in commands:
             if subprocess.run(cmd, cwd=ROOT).returncode != 0:
                 raise StageError(name, cmd)
-        self.done[name] = {"seconds": time.perf_counter() - t0, "plan": plan}
+        self.record(name, time.perf_counter() - t0, plan)
+
+    def record(self, name: str, seconds: float, plan: dict, **extra) -> None:
+        """Mark a stage done (atomically rewriting DIR/stages.json)."""
+        self.done[name] = {"seconds": seconds, "plan": plan, **extra}
         tmp = self.path.with_suffix(".tmp")
         tmp.write_text(json.dumps(self.done, indent=2))
         os.replace(tmp, self.path)
-        print(f"[demo] {name}: {self.done[name]['seconds']:.0f} s", flush=True)
+        print(f"[demo] {name}: {seconds:.0f} s", flush=True)
 
 
 def plan_for(minutes: float, tiny: bool) -> dict:
     """Sizes of every stage for a time budget (measured on 2 CPU cores, see the README)."""
     if tiny:
-        return {"train_scenes": 6, "test_scenes": 2, "steps": 4, "resolution": "160x120",
+        return {"train_scenes": 6, "test_scenes": 2, "val_scenes": 1, "steps": 4,
+                "resolution": "160x120",
                 "samples": 2, "image_size": [96, 128], "infer_config": "configs/infer/fast.yaml",
                 "viz": 1}  # fmt: skip
     scale = max(0.2, minutes / 30.0)
     return {
         "train_scenes": int(160 * scale),
         "test_scenes": int(12 * max(1.0, scale)),
+        "val_scenes": int(8 * max(1.0, scale)),
         "steps": int(700 * scale),
         "resolution": "320x240",
         "samples": 8,
@@ -190,6 +198,7 @@ def _run(args: argparse.Namespace, stages: Stages) -> None:
         shutil.rmtree(run_dir)  # another plan: start the run afresh
     stages.run("train", [train_cmd], plan)
     ckpt = run_dir / "checkpoints" / "last.pt"
+    _calibrate(ckpt, out / "data_val", stages, plan, common)
     pred, viz = out / "predictions.json", out / "overlays"
     stages.run("infer", [_c2f("infer", "--checkpoint", str(ckpt), "--input", str(test_data),
                "--out", str(pred), "--config", plan["infer_config"], "--quiet")], plan)  # fmt: skip
@@ -199,6 +208,35 @@ def _run(args: argparse.Namespace, stages: Stages) -> None:
     _overlays(ckpt, test_data, viz, plan)
     write_report(out, metrics, stages, viz, time.perf_counter() - t_start)
     print(f"[demo] report: {out / 'report.md'}")
+
+
+def _calibrate(ckpt: Path, val_data: Path, stages: Stages, plan: dict, common: list[str]) -> None:
+    """Held-out validation scenes (the test generator, another seed, every level) and the
+    model's probability calibration on them (`c2f calibrate`, written beside the checkpoint,
+    where `c2f infer` finds it). A model too weak to give both real and false estimates
+    there (the tiny run) is left uncalibrated, which the report says."""
+    stages.run("synth-val", [
+        _c2f("synth", "--config", "configs/synth/demo_test.yaml", "--out", str(val_data),
+             "--scenes", str(plan["val_scenes"]), "--seed", "7",
+             "--split", f"val_L{lv}", "--occlusion-level", str(lv), *common)
+        for lv in LEVELS
+    ], plan)  # fmt: skip
+    calib = ckpt.with_name(ckpt.stem + ".calibration.json")
+    if stages.done.get("calibrate", {}).get("plan") == plan:
+        print(
+            f"[demo] calibrate: done before ({stages.done['calibrate']['seconds']:.0f} s), reused"
+        )
+        return
+    calib.unlink(missing_ok=True)
+    cmd = _c2f("calibrate", "--checkpoint", str(ckpt), "--data", str(val_data),
+               "--config", plan["infer_config"], "--quiet")  # fmt: skip
+    print("[demo] calibrate: running", flush=True)
+    t0 = time.perf_counter()
+    rc = subprocess.run(cmd, cwd=ROOT).returncode
+    if rc == 2:
+        raise StageError("calibrate", cmd)
+    note = "" if rc == 0 else "too few real and false estimates to fit: uncalibrated"
+    stages.record("calibrate", time.perf_counter() - t0, plan, note=note)
 
 
 def _overlays(ckpt: Path, test_data: Path, viz: Path, plan: dict) -> None:
@@ -234,6 +272,16 @@ def write_report(out: Path, metrics_path: Path, stages: Stages, viz: Path, wall:
     l0 = m.get("per_level", {}).get("0", {}).get("acc_pi6")
     if l0 is not None:
         lines += [f"Accuracy at pi/6 on L0: **{100 * l0:.1f}%**.", ""]
+    pred = out / "predictions.json"
+    targets = m.get("overall", {}).get("n")
+    if pred.is_file() and targets:
+        n = sum(len(im["objects"]) for im in json.loads(pred.read_text())["images"])
+        cal = stages.done.get("calibrate", {})
+        how = (
+            cal.get("note") or "probabilities calibrated on the val splits, those under 0.5 dropped"
+        )
+        lines += [f"Estimates per target: {n / targets:.2f} ({n} estimates, {targets} targets; "
+                  f"{how}).", ""]  # fmt: skip
     lines += ["## Stage times", "", "| stage | seconds |", "| --- | --- |"]
     for name, rec in stages.done.items():
         lines.append(f"| {name} | {rec['seconds']:.0f} |")

@@ -214,6 +214,10 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError) as exc:  # ConfigError, RecordError, CheckpointError too
         print(f"c2f infer: {exc}", file=sys.stderr)
         return 2
+    if predictor.calibration_path is not None and not args.quiet:
+        p = cfg.estimate.min_probability
+        print(f"c2f infer: probabilities from {predictor.calibration_path} (estimates under "
+              f"{p:g} dropped)", file=sys.stderr)  # fmt: skip
     from tqdm import tqdm
 
     out_images, failed, traces = [], 0, []
@@ -246,7 +250,8 @@ def main(argv: list[str] | None = None) -> int:
                 if e.cam_from_obj[2, 3] > 0
                 else None
             )
-            objs.append(preds.PredictedObject(e.category, e.score, e.cam_from_obj, vp))
+            objs.append(preds.PredictedObject(e.category, e.score, e.cam_from_obj, vp,
+                                              e.extra.get("probability")))  # fmt: skip
         total = timing["features"] + timing["estimate"]
         out_images.append(preds.ImagePrediction(sp, sid, im_id, str(path), total, objs))
         if isinstance(trace, Trace):

@@ -5,7 +5,8 @@
     refine    the fine stage's optimiser (infer.refine)
     estimate  rounds, duplicates, multi-object reasoning and confidence (infer.estimate)
 
-plus the top-level keys image_size, image_scale, cache_dir and autocast (infer.predictor). No
+plus the top-level keys image_size, image_scale, cache_dir, calibration and autocast
+(infer.predictor). No
 section nests another: a function that needs several takes them separately or the whole
 InferConfig. Presets are YAML files (configs/infer/*.yaml) read by `load_infer_config` through
 the shared loader posecore.config: an unknown key anywhere, a value of the wrong type and a
@@ -251,9 +252,15 @@ class EstimateConfig:
         0.5, "objects whose masks overlap more than this (IoU) are one object: the better is kept"
     )
     min_confidence: float = _f(
-        float("-inf"),
-        "objects whose confidence per feature-map pixel is below this are dropped, before "
-        "the pixel competition and at the end (-inf: none)",
+        0.0,
+        "objects whose evidence per feature-map pixel is below this are dropped: before the "
+        "pixel competition their own, at the end the evidence of the pixels no other object "
+        "won (0: an object needs net support; -inf: keep all, the reference)",
+    )
+    min_probability: float = _f(
+        0.5,
+        "with a calibration (c2f calibrate), estimates whose probability of being a real "
+        "object is below this are dropped (0: keep all)",
     )
     proposal_rounds: int = _f(
         2,
@@ -286,6 +293,8 @@ class EstimateConfig:
         )
         n = self.proposal_rounds
         _require(n >= 1, "estimate.proposal_rounds", "an integer >= 1", n)
+        p = self.min_probability
+        _require(0 <= p <= 1, "estimate.min_probability", "a number in [0, 1]", p)
 
 
 def default_cache_dir() -> Path:
@@ -319,6 +328,12 @@ class InferConfig:
         "folder of the coarse stage's vertex caches (one per mesh, grid and field of view); "
         "'': $C2F_CACHE/coarse, or ~/.cache/c2f-pose/coarse; null: no disk cache",
     )
+    calibration: str | None = _f(
+        "",
+        "the estimates' probability model (c2f calibrate): '' = the checkpoint's "
+        "<stem>.calibration.json when it exists, else none; a path; null: none (no "
+        "probabilities, nothing dropped by estimate.min_probability)",
+    )
     autocast: Autocast = _f(
         "none",
         "mixed precision of the backbone's forward pass: 'none' (float32), or 'bf16' (bfloat16 "
@@ -332,7 +347,7 @@ class InferConfig:
         for key, cls in sections.items():
             value = getattr(self, key)
             _require(isinstance(value, cls), key, f"a {cls.__name__}", value)
-        for key in ("image_size", "image_scale", "cache_dir", "autocast"):
+        for key in ("image_size", "image_scale", "cache_dir", "calibration", "autocast"):
             hint = _hints(InferConfig)[key]
             object.__setattr__(self, key, coerce(getattr(self, key), hint, key))
         if self.image_size is not None:

@@ -19,6 +19,7 @@ returned (and a trace's poses) are brought to the host.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -239,11 +240,24 @@ def _merge_duplicates(
     return kept
 
 
-def _confidence(h: _Hypothesis, winning: torch.Tensor, rule: ConfidenceRule) -> float:
-    """A hypothesis' confidence from its score map (H, W) and winning pixels (H, W) bool."""
+def _confidence(
+    h: _Hypothesis,
+    winning: torch.Tensor,
+    rule: ConfidenceRule,
+    claimed: torch.Tensor | None = None,
+) -> float:
+    """A hypothesis' confidence from its score map (H, W) and winning pixels (H, W) bool;
+    claimed (H, W) bool: pixels other objects won, left out of the evidence (None: none)."""
     if rule == "paper":
         return float((torch.nan_to_num(h.score_map, nan=0.0) * winning).sum())
-    return float(_evidence(h.score_map[None], h.scores)[0])
+    score_map = h.score_map if claimed is None else h.score_map.masked_fill(claimed, math.nan)
+    return float(_evidence(score_map[None], h.scores)[0])
+
+
+def _claimed_by_others(masks: torch.Tensor) -> torch.Tensor:
+    """(B, H, W) bool: for each object, the pixels one of the others holds in masks (B, H, W)."""
+    count = masks.sum(0, dtype=torch.int32)
+    return (count - masks.int()) > 0
 
 
 def _evidence(score_maps: torch.Tensor, scores: ImageScores) -> torch.Tensor:
@@ -337,14 +351,21 @@ def estimate(
         )
     else:
         final_masks = torch.stack([h.mask for h in found])
+    # Explaining away: pixels another object won count for neither side of an object's
+    # evidence, so that a duplicate or a hypothesis spanning a car and its neighbour keeps
+    # only the support no other object explains better.
+    claimed = _claimed_by_others(final_masks)
     out = []
-    for h, m in zip(found, final_masks, strict=True):
+    for h, m, taken in zip(found, final_masks, claimed, strict=True):
         conf = _confidence(h, m, rule)
-        if conf < floor or not m.any():
-            trace.note("dropped", h, reason="confidence" if conf < floor else "no_mask")
+        explained = _confidence(h, m, rule, taken) if rule != "paper" else conf
+        stats = {"loss": h.loss, "silhouette_cells": int(torch.isfinite(h.score_map).sum()),
+                 "mask_cells": int(m.sum()), "evidence_explained": explained}  # fmt: skip
+        if explained < floor or not m.any():
+            trace.note("dropped", h, reason="confidence" if explained < floor else "no_mask")
             continue
         trace.note("final", h, confidence=round(conf, 4))
         out.append(Estimate(h.model.name, h.pose.detach().cpu().double().numpy(), conf,
-                            m.cpu().numpy(), h.coarse_score, {"loss": h.loss}))  # fmt: skip
+                            m.cpu().numpy(), h.coarse_score, stats))  # fmt: skip
     out.sort(key=lambda e: -e.score)
     return out

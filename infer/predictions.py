@@ -1,7 +1,8 @@
 """Predictions files: our JSON (docs/design.md "Predictions and metrics") and the BOP results CSV.
 
     {schema_version, checkpoint, images: [{split, scene_id, im_id, path, time_s,
-      objects: [{category, score, cam_R_m2c (row-major 9), cam_t_m2c (mm), viewpoint}]}]}
+      objects: [{category, score, cam_R_m2c (row-major 9), cam_t_m2c (mm), viewpoint,
+                 probability (only with a calibration)}]}]}
 
 cam_t_m2c is in BOP millimetres like scene_gt.json; in memory poses are metres.
 """
@@ -27,6 +28,8 @@ class PredictedObject:
     score: float
     cam_from_obj: np.ndarray  # (4, 4) metres
     viewpoint: dict[str, float] | None = None
+    #: the calibrated probability of being a real object (c2f calibrate), when known
+    probability: float | None = None
 
 
 @dataclass
@@ -47,13 +50,16 @@ def to_json(
         objs = []
         for o in im.objects:
             T = np.asarray(o.cam_from_obj, float)
-            objs.append({
+            obj = {
                 "category": o.category,
                 "score": float(o.score),
                 "cam_R_m2c": [float(x) for x in T[:3, :3].ravel()],
                 "cam_t_m2c": [float(x) for x in T[:3, 3] / METRES_PER_BOP_UNIT],
                 "viewpoint": o.viewpoint,
-            })  # fmt: skip
+            }  # fmt: skip
+            if o.probability is not None:
+                obj["probability"] = float(o.probability)
+            objs.append(obj)
         out.append({"split": im.split, "scene_id": int(im.scene_id), "im_id": int(im.im_id),
                     "path": im.path, "time_s": float(im.time_s), "objects": objs})  # fmt: skip
     data = {"schema_version": SCHEMA_VERSION, "checkpoint": checkpoint, "images": out}
@@ -89,9 +95,10 @@ def read(path: str | Path) -> tuple[list[ImagePrediction], str, list[str] | None
                 t = np.asarray(o["cam_t_m2c"], float).reshape(3) * METRES_PER_BOP_UNIT
                 T = np.eye(4)
                 T[:3, :3], T[:3, 3] = R, t
-                objs.append(
-                    PredictedObject(str(o["category"]), float(o["score"]), T, o.get("viewpoint"))
-                )
+                prob = o.get("probability")
+                objs.append(PredictedObject(str(o["category"]), float(o["score"]), T,
+                                            o.get("viewpoint"),
+                                            None if prob is None else float(prob)))  # fmt: skip
             images.append(
                 ImagePrediction(
                     str(im["split"]), int(im["scene_id"]), int(im["im_id"]),

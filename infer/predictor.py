@@ -18,6 +18,10 @@ device, through the same code on a CPU or a GPU; the image goes there as uint8 a
 estimates come back as numpy. `autocast: bf16` runs the network's forward pass in bfloat16
 autocast (the feature map is float32 either way). `prepare_many` runs the network on batches
 of images that share a canvas (then `predict_prepared` per image).
+
+Calibration (infer.calibrate): with a calibration file (config `calibration`; by default the
+checkpoint's `<stem>.calibration.json` when `c2f calibrate` wrote one), every estimate gets
+extra["probability"], and those under `estimate.min_probability` are dropped.
 """
 
 from __future__ import annotations
@@ -83,6 +87,7 @@ class Predictor:
                 )
             )  # fmt: skip
         self._host_models: list[CategoryModel] | None = None
+        self.calibration, self.calibration_path = _load_calibration(checkpoint, self.config)
 
     @property
     def categories(self) -> list[str]:
@@ -220,8 +225,31 @@ class Predictor:
         ests = estimate(
             prep.feature_map, prep.K_feat, self.models, self.config, init=init, trace=trace
         )
+        if self.calibration is not None:
+            for e in ests:
+                e.extra["probability"] = self.calibration.probability(e.extra)
+            floor = self.config.estimate.min_probability
+            ests = [e for e in ests if e.extra["probability"] >= floor]
         return ests, {
             "features": prep.seconds,
             "estimate": time.perf_counter() - t0,
             "prepared": prep,
         }
+
+
+def _load_calibration(checkpoint: str | Path, config: InferConfig):
+    """(Calibration or None, its path or None) for config.calibration: '' = the file beside
+    the checkpoint when present; a path must exist (ValueError naming `calibration`)."""
+    from infer.calibrate import Calibration, default_path
+
+    if config.calibration is None:
+        return None, None
+    if config.calibration == "":
+        path = default_path(checkpoint)
+        if not path.is_file():
+            return None, None
+    else:
+        path = Path(config.calibration)
+        if not path.is_file():
+            raise ValueError(f"calibration: {path} not found (c2f calibrate writes one)")
+    return Calibration.read(path), path

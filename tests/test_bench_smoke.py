@@ -205,3 +205,23 @@ def test_gpu_bench_quick(tmp_path):
         assert out["cycles"]["cpu"]["s_per_scene"] > 0, out["cycles"]
     text = md.read_text()
     assert text.startswith("# GPU benchmark") and "## inference" in text
+
+
+@pytest.mark.slow
+@pytest.mark.bpy
+def test_train_quality_bench_smoke():
+    """bench/train_quality.py --smoke: training scenes, the speed probe turning the budget into
+    steps, the run with its final validation, and a held-out set scored."""
+    out = _run("train_quality.py")
+    level = {"acc_pi6": NUM, "n": int}
+    _check(out, {"bench": str, "label": str, "train_config": str, "synth_config": str,
+                 "budget_minutes": POS, "steps": int, "seconds": POS, "seconds_per_step": POS,
+                 "val_acc": NUM, "val_acc_near": NUM, "eval_seed": int,
+                 "sets": {"in_domain": {"per_level": {"L0": level}, "acc_pi6": NUM,
+                                        "estimates_per_target": NUM}},
+                 "in_domain_L0": NUM, "seconds_total": POS})  # fmt: skip
+    assert out["bench"] == "train_quality" and out["label"] == "default"
+    # the budget bought at least the probe's steps, and no more than it allows
+    from_probe = int(out["budget_minutes"] * 60 / out["seconds_per_step"])
+    assert out["steps"] == max(24, from_probe)
+    assert 0 <= out["val_acc"] <= out["val_acc_near"] <= 1

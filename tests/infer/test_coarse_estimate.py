@@ -285,6 +285,63 @@ def test_duplicates_kept_by_the_confidence_rule():
     assert kept(0.7, "evidence") == [1, 0, 2]  # IoU 0.67: not duplicates
 
 
+def test_explained_evidence_leaves_out_the_pixels_other_objects_won():
+    """Known values: A spans rows 0-5 of a 12 x 12 map (object score 1.0, clutter 0.2:
+    evidence 60 x 0.8 = 48), B rows 3-8 (0.6: 60 x 0.4 = 24). With rows 3-5 won by A, B's
+    explained evidence is its rows 6-8 alone, 30 x 0.4 = 12, and A's is unchanged (B won none
+    of its pixels); an object with no pixel of its own left has no evidence at all."""
+    from infer.estimate import _claimed_by_others, _confidence, _Hypothesis
+    from infer.refine import ImageScores
+
+    n = 12
+    scores = ImageScores(torch.zeros(1, n * n), torch.full((n * n,), 0.2), (n, n))
+
+    def hyp(rows, value):
+        s = torch.full((n, n), float("nan"))
+        s[rows, :10] = value
+        return _Hypothesis(None, scores, torch.eye(4), 0.0, 0.0, s, ~torch.isnan(s))
+
+    a, b = hyp(slice(0, 6), 1.0), hyp(slice(3, 9), 0.6)
+    won = compete(torch.stack([a.score_map, b.score_map]), torch.stack([a.mask, b.mask]))
+    assert won[0].sum() == 60 and won[1].sum() == 30
+    taken = _claimed_by_others(won)
+    assert taken[0].sum() == 30 and taken[1].sum() == 60
+    assert _confidence(a, won[0], "evidence", taken[0]) == pytest.approx(48.0)
+    assert _confidence(b, won[1], "evidence") == pytest.approx(24.0)  # its own silhouette
+    assert _confidence(b, won[1], "evidence", taken[1]) == pytest.approx(12.0)
+    everything = torch.ones(n, n, dtype=torch.bool)
+    assert _confidence(b, won[1], "evidence", everything) == 0.0
+
+
+def test_a_duplicate_that_loses_the_competition_is_dropped_for_want_of_its_own_support(mesh, vfeat):
+    """One object on the map, its true pose proposed twice (the second 0.2 units aside, with
+    evidence of its own > 0): the pixel competition gives the true pose the shared pixels,
+    and what the twin keeps has no net support, so min_confidence 0 drops it for its
+    confidence (the explained evidence), where the reference's -inf keeps it into the end."""
+    from infer.coarse import Proposal
+
+    rng = np.random.default_rng(3)
+    gt = pascal3d.to_cam_from_obj(Viewpoint(2.2, 0.25, 0.05, 26.0, 28.0, 20.0, 375.0), K)
+    fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, [gt], K, (H, W), rng, 0.06, 0.0)
+    model = CategoryModel("car", mesh, vfeat, clutter)
+    twin = gt.copy()
+    twin[0, 3] += 0.2
+    init = {"car": [Proposal(gt, 1.0, 0, 0, (0.0, 0.0)), Proposal(twin, 0.9, 0, 0, (0.0, 0.0))]}
+    fine = RefineConfig(steps=2, milestones=(1,))
+    events = {}
+    for floor in (0.0, -math.inf):
+        est = EstimateConfig(min_confidence=floor, duplicate_iou=1.0, second_round_steps=1)
+        trace = Trace()
+        found = estimate(fmap, K, [model], InferConfig(refine=fine, estimate=est), init, trace)
+        assert len(found) == 1
+        assert float(metrics.rotation_error(found[0].cam_from_obj[:3, :3], gt[:3, :3])) < 0.05
+        assert found[0].extra["evidence_explained"] == pytest.approx(found[0].score)
+        events[floor] = {(e["event"], e["id"]): e for e in trace.events}
+    assert events[0.0][("refined", 1)]["evidence"] > 0  # supported on its own
+    assert events[0.0][("dropped", 1)]["reason"] == "confidence"  # not once explained away
+    assert ("round2", 1) in events[-math.inf]  # kept through the competition
+
+
 def test_a_trace_only_records(mesh, vfeat):
     """The same estimates with a Trace as with the default (recording nothing), the final
     events being those estimates; the config is read, never changed (the second round's

@@ -3,7 +3,6 @@ use, or could not, is a ConfigError naming the file and the dotted key."""
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import pytest
@@ -49,11 +48,13 @@ KEYS = {
     "estimate.second_round_steps": int,
     "estimate.duplicate_iou": float,
     "estimate.min_confidence": float,
+    "estimate.min_probability": float,
     "estimate.proposal_rounds": int,
     "estimate.confidence": "Literal['evidence', 'paper']",
     "image_size": tuple[int, int] | None,
     "image_scale": float | None,
     "cache_dir": str | None,
+    "calibration": str | None,
     "autocast": "Literal['none', 'bf16']",
 }
 
@@ -146,7 +147,7 @@ def test_sections_built_in_python_check_themselves():
         and hash(r) == hash(RefineConfig(milestones=(5, 9), lr=1.0))
     )
     e = load_infer_config(None).estimate
-    assert e.min_confidence == -math.inf
+    assert e.min_confidence == 0.0  # an object needs net support
 
 
 def test_a_missing_or_malformed_file_is_named(tmp_path):

@@ -1,0 +1,245 @@
+"""`c2f calibrate`: turn the estimator's evidence into a probability that an estimate is a real
+object, fitted on labelled images the model was not trained on.
+
+    c2f calibrate --checkpoint RUN/checkpoints/last.pt --data VAL_DIR [--split S]
+                  [--config configs/infer/X.yaml] [--out CALIB.json] [--max-images N]
+
+Why: the evidence (infer.estimate: the sum over an object's silhouette of object - clutter
+score, the pixels other objects won left out) ranks well within a set, but its scale depends on
+the model, the image size and the object's size, so no fixed threshold says "confident".
+Calibrated, an estimate's probability is comparable across images and models, and estimates
+below `estimate.min_probability` (0.5) are dropped.
+
+Model: logistic regression on three features of each final estimate (`FEATURES`):
+    evidence_cells = evidence_explained / 100 (feature-map cells' worth of net support),
+    mean_margin    = evidence_explained / silhouette_cells (support per silhouette cell),
+    log_cells      = log(silhouette_cells) (apparent size),
+standardised with the fitting set's mean and standard deviation, fitted by scipy's L-BFGS on the
+summed log loss plus L2_PENALTY x |w|^2 (the intercept free). Labels: an estimate is positive when
+it is a detection of a labelled target, the eval's matching gate (infer.evaluate): taken in
+order of score, the first estimate whose ADD to an unclaimed target of its category is below
+the category's diameter; a second estimate on the same target (a duplicate) and one far from
+every target are negative. The rotation is not part of the label: the probability says
+"there is a car here", not "its pose is right".
+
+The fit is written as JSON (default: beside the checkpoint, `<stem>.calibration.json`, where
+`c2f infer` finds it): features, mean, std, weights, intercept, and what it was fitted on (the
+checkpoint, the data, counts, the log loss and the accuracy at 0.5 on the fitting set).
+
+Exit codes: 0 done; 2 bad input (a bad argument, config, checkpoint or dataset, named in one
+line; nothing written); 1 a failed run (too few estimates of either label to fit, or the file
+could not be written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from posecore import metrics, records
+from posecore.cuboid import add_keypoints, diagonal
+
+FEATURES = ("evidence_cells", "mean_margin", "log_cells")
+#: the L2 penalty's weight on the summed log loss (scikit-learn's default, C = 1)
+L2_PENALTY = 0.5
+#: fewer estimates of either label than this, and there is nothing to fit
+MIN_PER_LABEL = 5
+SCHEMA = "c2f-calibration/1"
+
+
+def features(extra: dict) -> np.ndarray:
+    """(3,) FEATURES of one estimate from its Estimate.extra (evidence_explained,
+    silhouette_cells)."""
+    cells = max(float(extra["silhouette_cells"]), 1.0)
+    ev = float(extra["evidence_explained"])
+    return np.array([ev / 100.0, ev / cells, math.log(cells)])
+
+
+@dataclass
+class Calibration:
+    """A fitted logistic model: probability = sigmoid(w . (x - mean) / std + b)."""
+
+    mean: list[float]
+    std: list[float]
+    weights: list[float]
+    intercept: float
+    fitted_on: dict
+    features: tuple[str, ...] = FEATURES
+    schema: str = SCHEMA
+
+    def probability(self, extra: dict) -> float:
+        """The probability that the estimate with this Estimate.extra is a real object."""
+        z = (features(extra) - np.asarray(self.mean)) / np.asarray(self.std)
+        logit = float(z @ np.asarray(self.weights)) + self.intercept
+        return float(1.0 / (1.0 + math.exp(-logit)))
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["features"] = list(self.features)
+        return d
+
+    @staticmethod
+    def read(path: str | Path) -> Calibration:
+        """A calibration file; RecordError naming the file and the field at fault."""
+        data = records.read_json(path)
+        where = str(path)
+        if not isinstance(data, dict) or data.get("schema") != SCHEMA:
+            got = data.get("schema") if isinstance(data, dict) else type(data).__name__
+            raise records.RecordError(f"{where}.schema: expected {SCHEMA!r}, got {got!r}")
+        if tuple(data.get("features", ())) != FEATURES:
+            raise records.RecordError(
+                f"{where}.features: expected {list(FEATURES)}, got {data.get('features')!r}"
+            )
+        for key in ("mean", "std", "weights"):
+            v = data.get(key)
+            ok = isinstance(v, list) and len(v) == len(FEATURES)
+            ok = ok and all(isinstance(x, int | float) and math.isfinite(x) for x in v)
+            if not ok or (key == "std" and min(v) <= 0):
+                raise records.RecordError(
+                    f"{where}.{key}: expected {len(FEATURES)} finite numbers"
+                    f"{' > 0' if key == 'std' else ''}, got {v!r}"
+                )
+        b = data.get("intercept")
+        if not isinstance(b, int | float) or not math.isfinite(b):
+            raise records.RecordError(f"{where}.intercept: expected a finite number, got {b!r}")
+        return Calibration(data["mean"], data["std"], data["weights"], float(b),
+                           data.get("fitted_on", {}))  # fmt: skip
+
+
+def default_path(checkpoint: str | Path) -> Path:
+    """Where `c2f calibrate` writes, and `c2f infer` looks for, a checkpoint's calibration."""
+    p = Path(checkpoint)
+    return p.with_name(p.stem + ".calibration.json")
+
+
+def fit(X: np.ndarray, y: np.ndarray, fitted_on: dict | None = None) -> Calibration:
+    """Logistic regression of labels y (N,) in {0, 1} on features X (N, 3); ValueError when
+    either label has fewer than MIN_PER_LABEL rows."""
+    from scipy.optimize import minimize
+
+    X, y = np.asarray(X, float), np.asarray(y, float)
+    n_pos, n_neg = int(y.sum()), int(len(y) - y.sum())
+    if min(n_pos, n_neg) < MIN_PER_LABEL:
+        raise ValueError(
+            f"need at least {MIN_PER_LABEL} estimates of each label to fit, got {n_pos} "
+            f"detections and {n_neg} false ones"
+        )
+    mean, std = X.mean(0), X.std(0)
+    std[std < 1e-9] = 1.0
+    Z = (X - mean) / std
+
+    def loss(p: np.ndarray) -> tuple[float, np.ndarray]:
+        w, b = p[:-1], p[-1]
+        s = Z @ w + b
+        # mean log loss, stable: log(1 + e^s) - y s
+        # the summed loss over N, so that the optimiser sees numbers of order 1
+        n = len(y)
+        value = np.mean(np.logaddexp(0.0, s) - y * s) + L2_PENALTY * float(w @ w) / n
+        r = 1.0 / (1.0 + np.exp(-s)) - y
+        grad = np.concatenate([Z.T @ r / n + 2 * L2_PENALTY * w / n, [r.mean()]])
+        return float(value), grad
+
+    res = minimize(loss, np.zeros(X.shape[1] + 1), jac=True, method="L-BFGS-B")
+    w, b = res.x[:-1], float(res.x[-1])
+    p = 1.0 / (1.0 + np.exp(-(Z @ w + b)))
+    eps = 1e-12
+    summary = {
+        "estimates": len(y),
+        "detections": n_pos,
+        "log_loss": float(-np.mean(y * np.log(p + eps) + (1 - y) * np.log(1 - p + eps))),
+        "accuracy_at_0.5": float(np.mean((p >= 0.5) == (y > 0.5))),
+    }
+    return Calibration(mean.tolist(), std.tolist(), w.tolist(), b, {**(fitted_on or {}), **summary})
+
+
+def detection_labels(estimates, targets: list[np.ndarray], keypoints: np.ndarray) -> list[int]:
+    """1 for each estimate (in the given order, best first) that is the first to come within
+    the diameter (ADD, in the dataset's unit) of a target not yet claimed, else 0.
+    estimates: objects with .cam_from_obj (4, 4); targets: cam_from_obj (4, 4) each."""
+    diameter = diagonal(keypoints.min(0), keypoints.max(0))
+    free = list(range(len(targets)))
+    out = []
+    for e in estimates:
+        hit = 0
+        if free:
+            poses = np.stack([targets[j] for j in free])
+            adds = metrics.add_error(np.broadcast_to(e.cam_from_obj, poses.shape), poses, keypoints)
+            k = int(np.argmin(adds))
+            if adds[k] < diameter:
+                free.pop(k)
+                hit = 1
+        out.append(hit)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="c2f calibrate", description=__doc__.splitlines()[0])
+    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--data", required=True, help="labelled dataset folder (not the test set)")
+    ap.add_argument("--split", help="its split (default: all)")
+    ap.add_argument("--config", help="infer YAML preset (the one inference will use)")
+    ap.add_argument("--out", help="calibration JSON (default: beside the checkpoint)")
+    ap.add_argument("--max-images", type=int, help="use at most N images")
+    ap.add_argument("--quiet", action="store_true")
+    args = ap.parse_args(argv)
+    try:
+        from dataclasses import replace
+
+        from infer.cli import iter_inputs
+        from infer.config import load_infer_config
+        from infer.paths import check_output_file
+
+        if args.max_images is not None and args.max_images < 1:
+            raise ValueError(f"--max-images: expected an integer >= 1, got {args.max_images}")
+        out = Path(args.out) if args.out else default_path(args.checkpoint)
+        check_output_file(out, "--out")
+        info = records.read_dataset_info(args.data)
+        items = list(iter_inputs(Path(args.data), args.split))
+        if args.max_images:
+            items = items[: args.max_images]
+        if not items:
+            raise ValueError(f"--data: no images in {args.data} (split {args.split or 'all'})")
+        # calibrate what inference will produce: every estimate, none dropped by probability
+        cfg = replace(load_infer_config(args.config), calibration=None)
+        from infer.predictor import Predictor
+
+        predictor = Predictor(args.checkpoint, "cpu", cfg)
+    except (ValueError, OSError) as exc:  # ConfigError, RecordError, CheckpointError too
+        print(f"c2f calibrate: {exc}", file=sys.stderr)
+        return 2
+    kps = {c: add_keypoints(ci.cuboid_lower, ci.cuboid_upper) for c, ci in info.categories.items()}
+    X, y = [], []
+    for i, (_key, path, K, *_rest, frame) in enumerate(items):
+        rgb = records.read_rgb(path)
+        ests, _ = predictor.predict(rgb, K)
+        for cat in {e.category for e in ests} & set(kps):
+            mine = [e for e in ests if e.category == cat]
+            targets = [o.cam_from_obj for o in frame.objects
+                       if (o.c2f is None or o.c2f.role == "target")
+                       and info.category_of(o.obj_id) == cat]  # fmt: skip
+            y += detection_labels(mine, targets, kps[cat])
+            X += [features(e.extra) for e in mine]
+        if not args.quiet:
+            print(f"[calibrate] {i + 1}/{len(items)} images, {len(y)} estimates", file=sys.stderr)
+    try:
+        calib = fit(np.array(X).reshape(-1, len(FEATURES)), np.array(y),
+                    {"checkpoint": str(args.checkpoint), "data": str(args.data),
+                     "split": args.split, "images": len(items)})  # fmt: skip
+    except ValueError as exc:
+        print(f"c2f calibrate: {args.data}: {exc}", file=sys.stderr)
+        return 1
+    try:
+        records.atomic_write_json(out, calib.to_json())
+    except OSError as exc:
+        print(f"c2f calibrate: cannot write {out}: {exc}", file=sys.stderr)
+        return 1
+    f = calib.fitted_on
+    print(f"c2f calibrate: {f['estimates']} estimates ({f['detections']} detections) of "
+          f"{len(items)} images, log loss {f['log_loss']:.3f}, accuracy at 0.5 "
+          f"{f['accuracy_at_0.5']:.3f} -> {out}")  # fmt: skip
+    return 0
