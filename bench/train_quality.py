@@ -4,7 +4,7 @@ model, trained for the same minutes as the default and scored on the same held-o
     python bench/train_quality.py --out OUT [--label NAME] [--train-config configs/train/cpu.yaml]
         [--synth-config configs/synth/demo_train.yaml] [--minutes 15] [--train-scenes 160]
         [--seed 1] [--sets in_domain,all] [--levels 0,2] [--eval-scenes 10] [--eval-seed 300]
-        [--infer-config configs/infer/fast.yaml] [--train-arg --augment.X=Y ...]
+        [--infer-config configs/infer/fast.yaml] [--train-arg --augment.X=Y ...] [--steps N]
     python bench/train_quality.py --smoke    # CI: seconds-sized plumbing run
 
 Stages (each reused when a re-run finds it done, so variants share what they can):
@@ -13,7 +13,8 @@ Stages (each reused when a re-run finds it done, so variants share what they can
 2. a speed probe: `c2f train` for PROBE_STEPS steps; its seconds per step (after the first
    PROBE_WARMUP, which include the loader's start) turn --minutes into a step count, so that
    the learning-rate schedule runs to its end within the budget (a run cut off mid-schedule
-   would be scored at a high learning rate);
+   would be scored at a high learning rate); `--steps N` skips the probe and trains N steps
+   (the count another label's budget bought: a fair side-by-side on a busy machine);
 3. the run: `c2f train --max-steps N` (OUT/<label>/run); its wall time is reported beside
    the budget, as is the final validation vertex-correspondence accuracy (metrics.csv);
 4. the held-out sets of bench/transfer.py (rendered once under OUT/eval_<seed>, shared by
@@ -91,12 +92,16 @@ def train(args, data: Path, folder: Path) -> dict:
     """Probe the speed, then train for the budget; {steps, seconds, seconds_per_step, ...}."""
     common = ["--config", args.train_config, "--data", str(data), "--no-progress",
               "--log_every", "4", *args.train_arg]  # fmt: skip
-    probe = folder / "probe"
-    if not (probe / "metrics.csv").is_file():
-        _c2f("train", *common, "--out", str(probe), "--max-steps", str(PROBE_STEPS),
-             "--val_every", "0")  # fmt: skip
-    sps = seconds_per_step(probe)
-    steps = max(PROBE_STEPS, int(args.minutes * 60 / sps))
+    sps = None
+    if args.steps is not None:
+        steps = args.steps
+    else:
+        probe = folder / "probe"
+        if not (probe / "metrics.csv").is_file():
+            _c2f("train", *common, "--out", str(probe), "--max-steps", str(PROBE_STEPS),
+                 "--val_every", "0")  # fmt: skip
+        sps = seconds_per_step(probe)
+        steps = max(PROBE_STEPS, int(args.minutes * 60 / sps))
     run = folder / "run"
     record = folder / "train.json"
     if record.is_file() and json.loads(record.read_text()).get("steps") == steps:
@@ -122,6 +127,12 @@ def main(argv: list[str] | None = None) -> int:
         help="extra `c2f train` argument, e.g. --train-arg=--augment.erase_p=0.4",
     )
     ap.add_argument("--minutes", type=float, default=15.0, help="training budget (default 15)")
+    ap.add_argument(
+        "--steps",
+        type=int,
+        help="train this many steps instead of probing the speed (a side-by-side "
+        "at the steps another label's budget bought, when the machine is busy)",
+    )
     ap.add_argument("--train-scenes", type=int, default=160)
     ap.add_argument("--seed", type=int, default=1, help="seed of the training scenes")
     ap.add_argument("--sets", default="in_domain,all", help="held-out sets of bench/transfer.py")
@@ -150,6 +161,9 @@ def main(argv: list[str] | None = None) -> int:
             "in_domain", "0", "64x48", 1, 1)  # fmt: skip
     if args.out is None:
         print("--out: required (or --smoke)", file=sys.stderr)
+        return 2
+    if args.steps is not None and args.steps < 1:
+        print(f"--steps: expected an integer >= 1, got {args.steps}", file=sys.stderr)
         return 2
     if not (args.minutes > 0):
         print(f"--minutes: expected a number > 0, got {args.minutes}", file=sys.stderr)
