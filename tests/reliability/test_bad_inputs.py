@@ -111,6 +111,24 @@ def workspace(tmp_path_factory) -> dict[str, str]:
     _write(cfg / "synth_res.yaml", "resolution: [4, 4]\n")
     _write(cfg / "infer_unknown.yaml", "coarse:\n  frobnicate: 1\n")
     _write(cfg / "infer_type.yaml", "refine:\n  steps: lots\n")
+    _write(cfg / "calib_schema.json", '{"schema": "something-else/3"}')
+    _write(
+        cfg / "calib_std.json",
+        json.dumps(
+            {
+                "schema": "c2f-calibration/1",
+                "features": ["evidence_cells", "mean_margin", "log_cells"],
+                "mean": [0, 0, 0],
+                "std": [1, -1, 1],
+                "weights": [0, 0, 0],
+                "intercept": 0,
+            }
+        ),
+    )
+    _write(cfg / "infer_calib_schema.yaml", f"calibration: {cfg / 'calib_schema.json'}\n")
+    _write(cfg / "infer_calib_std.yaml", f"calibration: {cfg / 'calib_std.json'}\n")
+    _write(cfg / "infer_calib_missing.yaml", f"calibration: {cfg / 'nope.json'}\n")
+    _write(cfg / "infer_min_probability.yaml", "estimate:\n  min_probability: 1.5\n")
 
     ck = W / "ckpt"
     ck.mkdir()
@@ -158,6 +176,9 @@ TRAIN = "train --config {TINY} --data toy={DT} --device cpu --no-progress"
 INFER = "infer --checkpoint {W}/ckpt/trunc.pt --out {C}/p.json"
 EVAL = "eval --gt {DS} --out {C}/m.json"
 VIZ = "viz landscape --split test --out {C}/l.png"
+CALIB = "calibrate --data {DS} --out {C}/c.json"
+INFER_RUN = "infer --checkpoint {RUN}/checkpoints/last.pt --input {DS} --out {C}/p.json"
+C_JSON = {"c.json": b'{"earlier": "calibration"}'}
 P_JSON = {"p.json": b'{"earlier": "predictions"}'}  # a pre-existing --out
 M_JSON = {"m.json": b'{"earlier": "metrics"}', "m.md": b"earlier table"}
 L_PNG = {"l.png": b"earlier plot"}
@@ -395,6 +416,29 @@ CASES = [
          r"ok\.json: not a trace", M_JSON),
     case("eval-nan-rotation-fresh-process", EVAL + " --pred {W}/pred/nan_R.json", 2,
          r"nan_R\.json\.images\[0\]\.objects\[0\] .*non-finite rotation", M_JSON, proc=True),
+    # ---- c2f calibrate, and a calibration given to c2f infer
+    case("calibrate-truncated-checkpoint", CALIB + " --checkpoint {W}/ckpt/trunc.pt", 2, TRUNC,
+         C_JSON),
+    case("calibrate-malicious-checkpoint", CALIB + " --checkpoint {W}/ckpt/evil.pt", 2,
+         rf"evil\.pt: {CKPT} \({EVIL}", C_JSON),
+    case("calibrate-not-a-dataset", "calibrate --checkpoint {RUN}/checkpoints/last.pt --data "
+         "{W}/noimages --out {C}/c.json", 2, r"noimages/dataset\.json: file not found", C_JSON),
+    case("calibrate-max-images-zero", CALIB + " --checkpoint {RUN}/checkpoints/last.pt "
+         "--max-images 0", 2, r"--max-images: expected an integer >= 1, got 0", C_JSON),
+    case("calibrate-out-is-a-folder", "calibrate --checkpoint {RUN}/checkpoints/last.pt --data "
+         "{DS} --out {C}/out", 2, r"--out: \S*out is a directory", FULL),
+    case("calibrate-too-few-estimates", CALIB + " --checkpoint {RUN}/checkpoints/last.pt "
+         "--quiet", 1, r"need at least 5 estimates of each label to fit, got \d+ detections",
+         C_JSON),
+    case("infer-calibration-schema", INFER_RUN + " --config {W}/cfg/infer_calib_schema.yaml", 2,
+         r"calib_schema\.json\.schema: expected 'c2f-calibration/1', got 'something-else/3'",
+         P_JSON),
+    case("infer-calibration-std", INFER_RUN + " --config {W}/cfg/infer_calib_std.yaml", 2,
+         r"calib_std\.json\.std: expected 3 finite numbers > 0, got \[1, -1, 1\]", P_JSON),
+    case("infer-calibration-missing", INFER_RUN + " --config {W}/cfg/infer_calib_missing.yaml",
+         2, r"calibration: \S*nope\.json not found \(c2f calibrate writes one\)", P_JSON),
+    case("infer-min-probability", INFER_RUN + " --config {W}/cfg/infer_min_probability.yaml", 2,
+         r"estimate\.min_probability: expected a number in \[0, 1\], got 1\.5", P_JSON),
     # ---- c2f viz landscape
     case("viz-truncated-checkpoint", VIZ + " --checkpoint {W}/ckpt/trunc.pt --input {DS}", 2,
          TRUNC, L_PNG),
@@ -499,4 +543,4 @@ def test_the_table_is_big_enough():
     assert len(CASES) >= 40
     commands = {p.values[0].split()[0] for p in CASES}
     assert commands == {"synth", "check", "augment", "occlude", "import", "train", "infer",
-                        "eval", "viz", "demo"}  # fmt: skip
+                        "eval", "calibrate", "viz", "demo"}  # fmt: skip
