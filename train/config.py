@@ -84,6 +84,12 @@ class AugmentConfig:
         "(image content scaled by 1 / s, border padded with textures); [1, 1] = off",
     )
     scale_p: float = _f(0.5, "probability of applying scale augmentation to a sample")
+    object_size: float = _f(
+        0.0,
+        "bring each sample's target to this apparent size first (the longer side of its "
+        "projected cuboid's box, canvas pixels; at most 4x either way), then scale-augment "
+        "around it: NeMo's per-object distance normalisation; 0: the scene's own scale",
+    )
     center: bool = _f(
         False, "move the object's origin to the canvas centre first (object-centred crops)"
     )
@@ -337,6 +343,7 @@ class TrainConfig:
         for name in ("scale_p", "hflip_p", "brightness", "contrast", "saturation"):
             _number(f"augment.{name}", getattr(a, name), 0.0, 1.0)
         _number("augment.hue", a.hue, 0.0, 0.5)
+        _number("augment.object_size", a.object_size, 0.0)
         _number("loss.neighbour_radius", self.loss.neighbour_radius, 0.0)
         _number("loss.background_weight", self.loss.background_weight, 0.0)
         at_least = {

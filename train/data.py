@@ -3,7 +3,9 @@
 A sample is one labelled object of one image. Per sample, all in the training canvas (H, W):
 
 * image: the RGB image fitted into the canvas (resized to fit, the rest padded), then
-  augmented: scale augmentation with texture padding (docs/method.md section 3: content scaled by
+  augmented: with `augment.object_size`, the target first brought to that apparent size (the
+  longer side of its projected cuboid's box, in canvas pixels); scale augmentation with
+  texture padding (docs/method.md section 3: content scaled by
   1 / s about the object, distance d' = d s), random 2D translation, horizontal flip (the
   mirrored pose of posecore.imageops.hflip: projecting the cuboid with it is the vertex
   re-indexing by the mirror map); then, each with its own probability (all off by default):
@@ -75,6 +77,10 @@ __all__ = [
     "photometric",
     "validation_keys",
 ]
+
+
+#: object_size never rescales a sample by more than this factor either way
+OBJECT_SIZE_LIMIT = 4.0
 
 
 class DataError(ValueError):
@@ -602,18 +608,23 @@ class ObjectSampleDataset(Dataset):
         rng: np.random.Generator,
         side: tuple[np.random.Generator, ...] | None = None,
         foreground: bool = False,
+        category: str | None = None,
     ) -> LabelledImage:
         """Geometry (scale, translation, flip) and colour jitter from `rng`; background
         replacement when `foreground` (the image carries `_load`'s foreground entry last; it
         is removed here), random erasing and the photometric ops from the `side` streams
         (`_side_streams`: background, erasing, photometric). Order: geometry, background,
-        erasing, colour jitter, photometric."""
+        erasing, colour jitter, photometric. category: the target's, for `object_size`."""
         a = self.aug
         H, W = img.height, img.width
         lo, hi = a.scale_range
         s = 1.0
+        if a.object_size > 0 and category is not None:
+            # normalise the target's apparent size first (NeMo's one distance per object),
+            # within OBJECT_SIZE_LIMIT either way so that a tiny object is not blown up to mush
+            s = self._distance_factor(img, category, a.object_size)
         if hi > lo and rng.uniform() < a.scale_p:
-            s = float(np.exp(rng.uniform(math.log(lo), math.log(hi))))
+            s *= float(np.exp(rng.uniform(math.log(lo), math.log(hi))))
         if s != 1.0 or a.center:
             # Scale about the target's origin pixel (d' = d s); with `center` also move it to
             # the canvas centre (object-centred training images, as the reference's).
@@ -639,6 +650,27 @@ class ObjectSampleDataset(Dataset):
         if side is not None:
             rgb = photometric(rgb, side[2], a)
         return LabelledImage(rgb, img.K, img.cam_from_obj, img.masks, img.masks_visib)
+
+    def _distance_factor(self, img: LabelledImage, category: str, size: float) -> float:
+        """The distance factor s (imageops.scale_translate about the target's origin pixel:
+        t -> s t, R kept) at which the target's projected cuboid box is `size` pixels on its
+        longer side; clipped to [1 / OBJECT_SIZE_LIMIT, OBJECT_SIZE_LIMIT]. The box shrinks
+        almost as 1 / s; three fixed-point steps s <- s x box(s) / size take up the
+        perspective's share (a near object's box grows faster than 1 / distance)."""
+        verts = self.geometry[category][0].numpy()
+        R, t = img.cam_from_obj[0][:3, :3], img.cam_from_obj[0][:3, 3]
+        fxy, cxy = np.diag(img.K)[:2], img.K[:2, 2]
+        lo, hi = 1 / OBJECT_SIZE_LIMIT, OBJECT_SIZE_LIMIT
+
+        def box(s: float) -> float:
+            pc = verts @ R.T + s * t
+            uv = pc[:, :2] / np.maximum(pc[:, 2:3], 1e-6) * fxy + cxy
+            return float(max(np.ptp(uv[:, 0]), np.ptp(uv[:, 1]), 1e-3))
+
+        s = 1.0
+        for _ in range(3):
+            s = float(np.clip(s * box(s) / size, lo, hi))
+        return s
 
     def _erase(self, img: LabelledImage, rng: np.random.Generator) -> LabelledImage:
         """Random erasing over the target: 1..erase_count rectangles (`imageops.random_boxes`
@@ -742,7 +774,7 @@ class ObjectSampleDataset(Dataset):
                 else:
                     img = self._fit_canvas(img, rng if self.train_mode else None)
                     if self.train_mode:
-                        img = self._augment(img, rng, side, foreground)
+                        img = self._augment(img, rng, side, foreground, ref.category)
                     labels = self._labels(img, ref.category, rng)
                     if labels is not None:
                         return {

@@ -185,3 +185,30 @@ def test_corrupt_image_warns_and_is_skipped(tiny_config, tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the bad index is remembered: no second read
         ds[SampleKey(0, bad, 6)]
+
+
+@pytest.mark.parametrize("size", [30.0, 60.0])
+def test_object_size_brings_every_target_to_one_apparent_size(tiny_config, size):
+    """augment.object_size with no other geometry: the target's projected cuboid (the uv
+    labels, exact for the new pose) spans `size` pixels on its longer side, whatever its
+    size in the image (here 40-49 px), within 1 %."""
+    geometry_off = {"augment__scale_p": 0.0, "augment__translate": 0.0, "augment__hflip_p": 0.0}
+    ds, _ = _dataset(tiny_config(augment__object_size=size, **geometry_off))
+    plain, _ = _dataset(tiny_config(**geometry_off))
+    before, after = [], []
+    for i in range(4):
+        key = SampleKey(0, i, 5 + i)
+        for sample, out in ((plain[key], before), (ds[key], after)):
+            uv = sample["uv"].numpy()
+            out.append(max(np.ptp(uv[:, 0]), np.ptp(uv[:, 1])))
+    assert np.ptp(before) > 5  # the scenes' own sizes differ
+    assert after == pytest.approx([size] * 4, rel=0.01)
+    assert np.ptp(after) < np.ptp(before) / 2
+
+
+def test_object_size_zero_changes_nothing(tiny_config):
+    a, _ = _dataset(tiny_config())
+    b, _ = _dataset(tiny_config(augment__object_size=0.0))
+    sa, sb = a[SampleKey(0, 2, 11)], b[SampleKey(0, 2, 11)]
+    for k in sa:
+        assert torch.equal(torch.as_tensor(sa[k]), torch.as_tensor(sb[k])), k
