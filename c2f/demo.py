@@ -275,10 +275,12 @@ def write_report(out: Path, metrics_path: Path, stages: Stages, viz: Path, wall:
     pred = out / "predictions.json"
     targets = m.get("overall", {}).get("n")
     if pred.is_file() and targets:
-        n = sum(len(im["objects"]) for im in json.loads(pred.read_text())["images"])
+        objs = [o for im in json.loads(pred.read_text())["images"] for o in im["objects"]]
+        n = len(objs)
+        sure = sum(1 for o in objs if o.get("probability", 1.0) >= 0.5)
         cal = stages.done.get("calibrate", {})
-        how = (
-            cal.get("note") or "probabilities calibrated on the val splits, those under 0.5 dropped"
+        how = cal.get("note") or (
+            f"{sure / targets:.2f} with a probability of at least 0.5, calibrated on the val splits"
         )
         lines += [f"Estimates per target: {n / targets:.2f} ({n} estimates, {targets} targets; "
                   f"{how}).", ""]  # fmt: skip

@@ -7,8 +7,11 @@ object, fitted on labelled images the model was not trained on.
 Why: the evidence (infer.estimate: the sum over an object's silhouette of object - clutter
 score, the pixels other objects won left out) ranks well within a set, but its scale depends on
 the model, the image size and the object's size, so no fixed threshold says "confident".
-Calibrated, an estimate's probability is comparable across images and models, and estimates
-below `estimate.min_probability` (0.5) are dropped.
+Calibrated, an estimate's probability is comparable across images and models; `c2f infer`
+writes it with every estimate, drops those below `estimate.min_probability` (default 0: none),
+and `--viz` draws those under 0.5 thin and grey. The probability is only as good as the fitting
+set is like the images: fitted on in-domain renders, it rates real cars in unfamiliar renders
+low (docs/results.md), which is why nothing is dropped by default.
 
 Model: logistic regression on three features of each final estimate (`FEATURES`):
     evidence_cells = evidence_explained / 100 (feature-map cells' worth of net support),

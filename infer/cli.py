@@ -216,8 +216,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if predictor.calibration_path is not None and not args.quiet:
         p = cfg.estimate.min_probability
-        print(f"c2f infer: probabilities from {predictor.calibration_path} (estimates under "
-              f"{p:g} dropped)", file=sys.stderr)  # fmt: skip
+        dropped = f"estimates under {p:g} dropped" if p > 0 else "none dropped"
+        print(f"c2f infer: probabilities from {predictor.calibration_path} ({dropped})",
+              file=sys.stderr)  # fmt: skip
     from tqdm import tqdm
 
     out_images, failed, traces = [], 0, []

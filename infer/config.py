@@ -258,9 +258,10 @@ class EstimateConfig:
         "won (0: an object needs net support; -inf: keep all, the reference)",
     )
     min_probability: float = _f(
-        0.5,
+        0.0,
         "with a calibration (c2f calibrate), estimates whose probability of being a real "
-        "object is below this are dropped (0: keep all)",
+        "object is below this are dropped (0: keep all, each with its probability; a "
+        "calibration fitted in domain underrates real objects out of domain, docs/results.md)",
     )
     proposal_rounds: int = _f(
         2,

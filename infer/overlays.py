@@ -25,11 +25,16 @@ _EDGES = [
     (2, 6),
     (3, 7),
 ]
+#: estimates whose calibrated probability is below this are drawn as unconfident
+CONFIDENT = 0.5
+_UNSURE = (170, 170, 170)
 _PALETTE = [(230, 25, 75), (60, 180, 75), (255, 225, 25), (0, 130, 200), (245, 130, 48),
             (145, 30, 180), (70, 240, 240), (240, 50, 230)]  # fmt: skip
 
 
-def draw_cuboid(rgb: np.ndarray, cam_from_obj, K, lower, upper, color, axes: bool = True) -> None:
+def draw_cuboid(
+    rgb: np.ndarray, cam_from_obj, K, lower, upper, color, axes: bool = True, thickness: int = 2
+) -> None:
     """Draw the cuboid [lower, upper] (object frame) at pose cam_from_obj (4, 4) on rgb (in
     place); axes x red, y green, z blue from the object origin, half the cuboid's size."""
     lo, hi = np.asarray(lower, float), np.asarray(upper, float)
@@ -42,7 +47,7 @@ def draw_cuboid(rgb: np.ndarray, cam_from_obj, K, lower, upper, color, axes: boo
     uv = camera.project(pc, K)
     for a, b in _EDGES:
         cv2.line(rgb, tuple(np.round(uv[a]).astype(int)), tuple(np.round(uv[b]).astype(int)),
-                 color, 2, cv2.LINE_AA)  # fmt: skip
+                 color, thickness, cv2.LINE_AA)  # fmt: skip
     if axes:
         L = 0.5 * float(np.max(hi - lo))
         pts = np.array([[0, 0, 0], [L, 0, 0], [0, L, 0], [0, 0, L]]) @ T[:3, :3].T + T[:3, 3]
@@ -82,20 +87,23 @@ def write_overlay(
     models,
     gt: list[tuple[str, np.ndarray]] | None = None,
 ) -> None:
-    """One PNG: [predictions | ground truth] over the image, then [score map | assignment]."""
+    """One PNG: [predictions | ground truth] over the image, then [score map | assignment].
+    An estimate with a calibrated probability (extra["probability"]) under CONFIDENT is drawn
+    thin and grey, without axes, and every probability is printed beside the score."""
     H, W = rgb.shape[:2]
     pred = rgb.copy()
     for i, e in enumerate(estimates):
         lo, hi = cuboids[e.category]
-        draw_cuboid(pred, e.cam_from_obj, K, lo, hi, _PALETTE[i % len(_PALETTE)])
+        p = e.extra.get("probability")
+        sure = p is None or p >= CONFIDENT
+        color = _PALETTE[i % len(_PALETTE)] if sure else _UNSURE
+        draw_cuboid(pred, e.cam_from_obj, K, lo, hi, color, axes=sure, thickness=2 if sure else 1)
         T = e.cam_from_obj
         uv = camera.project(T[None, :3, 3], K)[0] if T[2, 3] > 0 else (5.0, 15.0)
         label_at = (int(uv[0]) + 4, int(uv[1]) - 4)
-        color = _PALETTE[i % len(_PALETTE)]
+        text = f"{e.category} {e.score:.0f}" + ("" if p is None else f" p{p:.2f}")
         font = cv2.FONT_HERSHEY_SIMPLEX
-        cv2.putText(
-            pred, f"{e.category} {e.score:.0f}", label_at, font, 0.45, color, 1, cv2.LINE_AA
-        )
+        cv2.putText(pred, text, label_at, font, 0.45, color, 1, cv2.LINE_AA)
     truth = rgb.copy()
     for cat, T in gt or []:
         if cat in cuboids:

@@ -21,7 +21,7 @@ of images that share a canvas (then `predict_prepared` per image).
 
 Calibration (infer.calibrate): with a calibration file (config `calibration`; by default the
 checkpoint's `<stem>.calibration.json` when `c2f calibrate` wrote one), every estimate gets
-extra["probability"], and those under `estimate.min_probability` are dropped.
+extra["probability"], and those under `estimate.min_probability` (default 0) are dropped.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """infer.calibrate: the logistic fit against known parameters, the detection labels on known
 poses, the file's checks, and `c2f infer` applying a calibration (probabilities written,
-estimates under estimate.min_probability dropped)."""
+estimates under estimate.min_probability dropped; none by default)."""
 
 from __future__ import annotations
 

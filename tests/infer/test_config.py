@@ -148,6 +148,7 @@ def test_sections_built_in_python_check_themselves():
     )
     e = load_infer_config(None).estimate
     assert e.min_confidence == 0.0  # an object needs net support
+    assert e.min_probability == 0.0  # with a calibration: annotate, drop nothing
 
 
 def test_a_missing_or_malformed_file_is_named(tmp_path):
