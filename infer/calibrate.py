@@ -39,7 +39,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -191,8 +191,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     try:
-        from dataclasses import replace
-
         from infer.cli import iter_inputs
         from infer.config import load_infer_config
         from infer.paths import check_output_file
