@@ -32,7 +32,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -45,14 +44,6 @@ import transfer  # noqa: E402  (bench/transfer.py: the held-out sets and their s
 
 PROBE_STEPS = 24
 PROBE_WARMUP = 8
-
-
-def _c2f(*args: str) -> None:
-    """Run `c2f ARGS`, failing loudly with its stderr."""
-    out = subprocess.run([sys.executable, "-m", "c2f", *args], cwd=ROOT, capture_output=True,
-                         text=True)  # fmt: skip
-    if out.returncode != 0:
-        raise SystemExit(f"c2f {args[0]} failed ({out.returncode}):\n{out.stderr[-3000:]}")
 
 
 def _metrics_rows(run: Path) -> list[dict[str, str]]:
@@ -82,7 +73,7 @@ def final_validation(run: Path) -> dict[str, float | None]:
 def train_data(args, out: Path) -> Path:
     """The training scenes (rendered, or resumed by `c2f synth`)."""
     data = out / f"train_{Path(args.synth_config).stem}_{args.seed}"
-    _c2f("synth", "--config", args.synth_config, "--out", str(data), "--scenes",
+    transfer._c2f("synth", "--config", args.synth_config, "--out", str(data), "--scenes",
          str(args.train_scenes), "--seed", str(args.seed), "--resolution", args.resolution,
          "--samples", str(args.samples), "--workers", str(args.workers), "--quiet")  # fmt: skip
     return data
@@ -98,7 +89,7 @@ def train(args, data: Path, folder: Path) -> dict:
     else:
         probe = folder / "probe"
         if not (probe / "metrics.csv").is_file():
-            _c2f("train", *common, "--out", str(probe), "--max-steps", str(PROBE_STEPS),
+            transfer._c2f("train", *common, "--out", str(probe), "--max-steps", str(PROBE_STEPS),
                  "--val_every", "0")  # fmt: skip
         sps = seconds_per_step(probe)
         steps = max(PROBE_STEPS, int(args.minutes * 60 / sps))
@@ -108,7 +99,7 @@ def train(args, data: Path, folder: Path) -> dict:
         done = json.loads(record.read_text())
     else:
         t0 = time.perf_counter()
-        _c2f("train", *common, "--out", str(run), "--max-steps", str(steps))
+        transfer._c2f("train", *common, "--out", str(run), "--max-steps", str(steps))
         done = {"steps": steps, "seconds": time.perf_counter() - t0, "seconds_per_step": sps}
         record.write_text(json.dumps(done))
     return done | final_validation(run)

@@ -181,12 +181,8 @@ def _run(args: argparse.Namespace, stages: Stages) -> None:
     stages.run("synth-train", [_c2f("synth", "--config", "configs/synth/demo_train.yaml",
                "--out", str(train_data), "--scenes", str(plan["train_scenes"]), "--seed", "1",
                *common)], plan)  # fmt: skip
-    stages.run("synth-test", [
-        _c2f("synth", "--config", "configs/synth/demo_test.yaml", "--out", str(test_data),
-             "--scenes", str(plan["test_scenes"]), "--seed", "100",
-             "--split", f"test_L{lv}", "--occlusion-level", str(lv), *common)
-        for lv in LEVELS
-    ], plan)  # fmt: skip
+    stages.run("synth-test", _level_splits(test_data, "test", plan["test_scenes"], 100, common),
+               plan)  # fmt: skip
     run_dir = out / "run"
     train_cmd = _c2f(
         "train", "--config", "configs/train/cpu.yaml", "--data", str(train_data),
@@ -210,17 +206,26 @@ def _run(args: argparse.Namespace, stages: Stages) -> None:
     print(f"[demo] report: {out / 'report.md'}")
 
 
+def _level_splits(
+    data: Path, prefix: str, scenes: int, seed: int, common: list[str]
+) -> list[list[str]]:
+    """`c2f synth` commands of splits PREFIX_L0 .. PREFIX_L3 (configs/synth/demo_test.yaml):
+    the same scenes (seed) at every level, only the occluders differ."""
+    return [
+        _c2f("synth", "--config", "configs/synth/demo_test.yaml", "--out", str(data),
+             "--scenes", str(scenes), "--seed", str(seed), "--split", f"{prefix}_L{lv}",
+             "--occlusion-level", str(lv), *common)
+        for lv in LEVELS
+    ]  # fmt: skip
+
+
 def _calibrate(ckpt: Path, val_data: Path, stages: Stages, plan: dict, common: list[str]) -> None:
     """Held-out validation scenes (the test generator, another seed, every level) and the
     model's probability calibration on them (`c2f calibrate`, written beside the checkpoint,
     where `c2f infer` finds it). A model too weak to give both real and false estimates
     there (the tiny run) is left uncalibrated, which the report says."""
-    stages.run("synth-val", [
-        _c2f("synth", "--config", "configs/synth/demo_test.yaml", "--out", str(val_data),
-             "--scenes", str(plan["val_scenes"]), "--seed", "7",
-             "--split", f"val_L{lv}", "--occlusion-level", str(lv), *common)
-        for lv in LEVELS
-    ], plan)  # fmt: skip
+    stages.run("synth-val", _level_splits(val_data, "val", plan["val_scenes"], 7, common), plan)
+    # infer.calibrate.default_path's rule (the demo drives the packages through subprocesses)
     calib = ckpt.with_name(ckpt.stem + ".calibration.json")
     if stages.done.get("calibrate", {}).get("plan") == plan:
         print(

@@ -44,7 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
-from posecore import metrics, records
+from posecore import records
 from posecore.cuboid import add_keypoints, diagonal
 
 FEATURES = ("evidence_cells", "mean_margin", "log_cells")
@@ -160,24 +160,18 @@ def fit(X: np.ndarray, y: np.ndarray, fitted_on: dict | None = None) -> Calibrat
     return Calibration(mean.tolist(), std.tolist(), w.tolist(), b, {**(fitted_on or {}), **summary})
 
 
-def detection_labels(estimates, targets: list[np.ndarray], keypoints: np.ndarray) -> list[int]:
-    """1 for each estimate (in the given order, best first) that is the first to come within
-    the diameter (ADD, in the dataset's unit) of a target not yet claimed, else 0.
+def detection_labels(
+    estimates, targets: list[np.ndarray], keypoints: np.ndarray, symmetry: str = "none"
+) -> list[int]:
+    """1 for each estimate (in the given order, best first) that claims a target under the
+    eval's matching gate (infer.evaluate.match_to_targets, at the category's diameter), else 0.
     estimates: objects with .cam_from_obj (4, 4); targets: cam_from_obj (4, 4) each."""
+    from infer.evaluate import match_to_targets
+
     diameter = diagonal(keypoints.min(0), keypoints.max(0))
-    free = list(range(len(targets)))
-    out = []
-    for e in estimates:
-        hit = 0
-        if free:
-            poses = np.stack([targets[j] for j in free])
-            adds = metrics.add_error(np.broadcast_to(e.cam_from_obj, poses.shape), poses, keypoints)
-            k = int(np.argmin(adds))
-            if adds[k] < diameter:
-                free.pop(k)
-                hit = 1
-        out.append(hit)
-    return out
+    claims = match_to_targets([e.cam_from_obj for e in estimates], targets, keypoints, diameter,
+                              symmetry)  # fmt: skip
+    return [0 if j is None else 1 for j in claims]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -223,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
             targets = [o.cam_from_obj for o in frame.objects
                        if (o.c2f is None or o.c2f.role == "target")
                        and info.category_of(o.obj_id) == cat]  # fmt: skip
-            y += detection_labels(mine, targets, kps[cat])
+            y += detection_labels(mine, targets, kps[cat], info.categories[cat].symmetry)
             X += [features(e.extra) for e in mine]
         if not args.quiet:
             print(f"[calibrate] {i + 1}/{len(items)} images, {len(y)} estimates", file=sys.stderr)

@@ -302,29 +302,45 @@ def _level(o: records.ObjectRecord) -> int | None:
     return o.c2f.level if o.c2f is not None else None
 
 
+def match_to_targets(
+    pred_poses, gt_poses, keypoints, max_add: float, symmetry: str = "none"
+) -> list[tuple[int, float] | None]:
+    """The matching gate of the module docstring: predictions (cam_from_obj (4, 4) each, best
+    confidence first) claim in turn the nearest unclaimed ground truth (cam_from_obj (4, 4)
+    each) by ADD, when that ADD is below max_add (dataset units). Returns, per prediction,
+    (index of the ground truth it claimed, that ADD), or None (a false positive or a
+    duplicate)."""
+    out: list[tuple[int, float] | None] = []
+    free = list(range(len(gt_poses)))
+    for T in pred_poses:
+        if not free:
+            out.append(None)
+            continue
+        gts = np.stack([gt_poses[j] for j in free])
+        adds = metrics.add_error(np.broadcast_to(T, gts.shape), gts, keypoints, symmetry)
+        if not (np.isfinite(adds) & (adds < max_add)).any():
+            out.append(None)  # nowhere near any remaining target: a false positive
+            continue
+        k = int(np.nanargmin(adds))
+        out.append((free.pop(k), float(adds[k])))
+    return out
+
+
 def _match(
     cat_preds, cat_gts, keypoints, max_add: float, symmetry: str = "none"
 ) -> list[tuple[float, float]]:
-    """(rotation error, ADD) of each ground truth after greedy matching of the predictions
-    (best confidence first) to the nearest unused ground truth by ADD, when that ADD is below
-    max_add (dataset units); (NaN, NaN) for a ground truth no prediction claimed. Errors
-    modulo the category's symmetry."""
+    """(rotation error, ADD) of each ground truth after `match_to_targets`; (NaN, NaN) for a
+    ground truth no prediction claimed. Errors modulo the category's symmetry."""
     errors = [(math.nan, math.nan)] * len(cat_gts)
-    free = list(range(len(cat_gts)))
-    for o in cat_preds:
-        if not free:
-            break
-        gt_poses = np.stack([cat_gts[j].cam_from_obj for j in free])
-        adds = metrics.add_error(
-            np.broadcast_to(o.cam_from_obj, gt_poses.shape), gt_poses, keypoints, symmetry
-        )
-        if not (np.isfinite(adds) & (adds < max_add)).any():
-            continue  # nowhere near any remaining target: a false positive, not a match
-        k = int(np.nanargmin(adds))
-        j = free.pop(k)
-        R_gt = cat_gts[j].cam_from_obj[:3, :3]
-        rot = float(metrics.rotation_error(o.cam_from_obj[:3, :3], R_gt, symmetry))
-        errors[j] = (rot, float(adds[k]))
+    gt_poses = [g.cam_from_obj for g in cat_gts]
+    claims = match_to_targets([o.cam_from_obj for o in cat_preds], gt_poses, keypoints, max_add,
+                              symmetry)  # fmt: skip
+    for o, claim in zip(cat_preds, claims, strict=True):
+        if claim is None:
+            continue
+        j, add = claim
+        R_gt = gt_poses[j][:3, :3]
+        errors[j] = (float(metrics.rotation_error(o.cam_from_obj[:3, :3], R_gt, symmetry)), add)
     return errors
 
 
