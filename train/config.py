@@ -238,6 +238,11 @@ class OptimConfig:
     warmup_steps: int = _f(200, "linear warm-up steps")
     schedule: str = _f("cosine", "cosine | constant (after warm-up)")
     min_lr_ratio: float = _f(0.05, "cosine floor as a share of lr")
+    encoder_lr_ratio: float = _f(
+        1.0,
+        "the pretrained encoder's learning rate as a share of the decoder's (1: one rate; "
+        "< 1 keeps more of the ImageNet features)",
+    )
     clip_grad_norm: float = _f(5.0, "clip the gradient norm (0: off)")
     amp: bool = _f(
         True,
@@ -339,6 +344,7 @@ class TrainConfig:
         if len(o.betas) != 2 or not all(math.isfinite(b) and 0.0 <= b < 1.0 for b in o.betas):
             raise ConfigError(f"optim.betas: expected two numbers in [0, 1), got {o.betas}")
         _number("optim.min_lr_ratio", o.min_lr_ratio, 0.0, 1.0)
+        _number("optim.encoder_lr_ratio", o.encoder_lr_ratio, 0.0, 1.0)
         _number("optim.clip_grad_norm", o.clip_grad_norm, 0.0)
         for name in ("scale_p", "hflip_p", "brightness", "contrast", "saturation"):
             _number(f"augment.{name}", getattr(a, name), 0.0, 1.0)

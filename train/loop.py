@@ -96,6 +96,25 @@ def lr_at(step: int, cfg: TrainConfig) -> float:
     return o.lr * (o.min_lr_ratio + (1 - o.min_lr_ratio) * 0.5 * (1 + math.cos(math.pi * progress)))
 
 
+def parameter_groups(net: torch.nn.Module, encoder_lr_ratio: float) -> list[dict]:
+    """The optimiser's parameter groups, each with its `lr_ratio` (its share of `lr_at`).
+
+    One group when the ratio is 1 (the checkpoints of earlier versions have one). Otherwise
+    the encoder (`net.encoder`, ImageNet-initialised) and the rest (decoder and projection,
+    trained from scratch): a slower encoder changes the pretrained features less, which are
+    learnt from photos rather than from our renders. Frozen parameters are left out."""
+    trainable = [p for p in net.parameters() if p.requires_grad]
+    if encoder_lr_ratio == 1.0:
+        return [{"params": trainable, "lr_ratio": 1.0}]
+    in_encoder = {id(p) for p in net.encoder.parameters()}
+    encoder = [p for p in trainable if id(p) in in_encoder]
+    rest = [p for p in trainable if id(p) not in in_encoder]
+    return [
+        {"params": encoder, "lr_ratio": float(encoder_lr_ratio)},
+        {"params": rest, "lr_ratio": 1.0},
+    ]
+
+
 def _flat(d: dict, prefix: str = "") -> dict[str, object]:
     out: dict[str, object] = {}
     for k, v in d.items():
@@ -244,11 +263,16 @@ def train(
         for m in net.encoder_batchnorms():
             for p in m.parameters():
                 p.requires_grad_(False)
-    params = [p for p in net.parameters() if p.requires_grad]
     opt_cls = torch.optim.AdamW if o.optimizer == "adamw" else torch.optim.Adam
     # foreach: one fused update over all tensors (the per-tensor loop is slow on CPU).
+    groups = parameter_groups(net, o.encoder_lr_ratio)
+    params = [p for g in groups for p in g["params"]]
     optimizer = opt_cls(
-        params, lr=o.lr, betas=tuple(o.betas), weight_decay=o.weight_decay, foreach=True
+        groups,
+        lr=o.lr,
+        betas=tuple(o.betas),
+        weight_decay=o.weight_decay,
+        foreach=True,
     )
     # Mixed precision: float16 autocast with gradient scaling on CUDA, or bfloat16 autocast
     # (float32's range: no scaling) on CUDA or the CPU.
@@ -375,7 +399,7 @@ def train(
         for step in range(start_step, end_step):
             lr = lr_at(step, cfg)
             for group in optimizer.param_groups:
-                group["lr"] = lr
+                group["lr"] = lr * group.get("lr_ratio", 1.0)
             model.train()
             if cfg.model.freeze_encoder_bn:
                 _freeze_encoder_bn(net)

@@ -25,7 +25,8 @@ from train.checkpoint import (
 )
 from train.cli import main
 from train.config import ConfigError
-from train.loop import lr_at, train
+from train.backbones import build_feature_net
+from train.loop import lr_at, parameter_groups, train
 
 #: One 12-step run, as CLI flags and as a config (the resume tests compare against it).
 RUN12_FLAGS = ["--max-steps", "12", "--checkpoint_every", "2", "--optim.schedule", "cosine",
@@ -248,3 +249,42 @@ def test_schedule_does_not_collapse(tiny_config):
     lo = cfg.optim.lr * cfg.optim.min_lr_ratio
     assert lrs[9] == pytest.approx(cfg.optim.lr) and lrs[0] < lrs[9]
     assert min(lrs) >= lo - 1e-12 and lrs[500] > 0.4 * cfg.optim.lr
+
+
+def test_parameter_groups_split_encoder_and_decoder():
+    net = build_feature_net("resnet18", 16, 16, None)
+    (one,) = parameter_groups(net, 1.0)
+    assert one["lr_ratio"] == 1.0 and len(one["params"]) == len(list(net.parameters()))
+    enc, rest = parameter_groups(net, 0.25)
+    assert enc["lr_ratio"] == 0.25 and rest["lr_ratio"] == 1.0
+    assert {id(p) for p in enc["params"]} == {id(p) for p in net.encoder.parameters()}
+    assert len(enc["params"]) + len(rest["params"]) == len(list(net.parameters()))
+    assert rest["params"] and {id(p) for p in rest["params"]}.isdisjoint(map(id, enc["params"]))
+
+
+def _encoder_and_rest(net) -> tuple[dict, dict]:
+    params = {n: p.detach().clone() for n, p in net.named_parameters()}
+    enc = {n: p for n, p in params.items() if n.startswith("encoder.")}
+    return enc, {n: p for n, p in params.items() if not n.startswith("encoder.")}
+
+
+def _changed(a: dict, b: dict) -> bool:
+    return any(not torch.equal(a[k], b[k]) for k in a)
+
+
+@pytest.mark.slow  # 8 s: four 1-2 step runs
+def test_encoder_lr_ratio_scales_only_the_encoders_steps(tiny_config, tmp_path):
+    """A 1-step and a 2-step run share their first step, so what the second step changes
+    shows which rates it had: ratio 0 leaves the encoder's weights exact, ratio 1 moves them;
+    the decoder moves in both."""
+    runs = {}
+    for ratio in (0.0, 1.0):
+        for steps in (1, 2):
+            cfg = tiny_config(optim__max_steps=steps, optim__warmup_steps=1,
+                              optim__encoder_lr_ratio=ratio, checkpoint_every=0)  # fmt: skip
+            net = train(cfg, tmp_path / f"r{ratio}_{steps}", progress=False).model
+            runs[ratio, steps] = _encoder_and_rest(net)
+    (enc1, rest1), (enc2, rest2) = runs[0.0, 1], runs[0.0, 2]
+    assert not _changed(enc1, enc2) and _changed(rest1, rest2)
+    (enc1, rest1), (enc2, rest2) = runs[1.0, 1], runs[1.0, 2]
+    assert _changed(enc1, enc2) and _changed(rest1, rest2)
