@@ -169,17 +169,29 @@ def _write_new_header(
     occlusion: dict,
 ) -> bool:  # fmt: skip
     """write_header of a new dataset, under the dataset's lock; False (nothing written) when
-    dataset.json exists by the time the lock is held (another shard wrote it meanwhile). A
-    failure removes the lock file again, so the folder holds nothing new of ours."""
+    dataset.json exists by the time the lock is held (another shard wrote it meanwhile). The
+    HEADER_MARKER is there while it writes; found under the lock, it was left by a kill. A
+    failure removes what it wrote and the lock file, so the folder holds nothing new of ours."""
     if pool.entries and max(pool.entries) >= SCALED_OBJ_ID_BASE:
         raise ValueError(f"model pool: obj_ids must stay below {SCALED_OBJ_ID_BASE}")
+    marker = out / HEADER_MARKER
     try:
         with records.dataset_lock(out):
             if (out / "dataset.json").exists():
                 return False
+            if marker.is_file():
+                # A header that a kill interrupted (a live writer would hold the lock): all of
+                # it is ours, write it again. Checked only under the lock, so a shard starting
+                # beside one that is writing it never removes that one's models.
+                shutil.rmtree(out / "models", ignore_errors=True)
+            marker.touch()
             _write_pool_header(out, cfg, pool, base_seed, split, plain, occlusion)
+            marker.unlink()  # dataset.json, written last, is there
     except BaseException:
         if not (out / "dataset.json").exists():
+            # a failure leaves nothing new of ours (a kill leaves the marker for the next run)
+            shutil.rmtree(out / "models", ignore_errors=True)
+            marker.unlink(missing_ok=True)
             (out / records.DATASET_LOCK).unlink(missing_ok=True)
         raise
     return True
@@ -475,38 +487,32 @@ def prepare_out(out: Path, cfg: SynthConfig, pool: ModelPool, base_seed: int, sp
     """
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out: {out} is a file, expected a dataset folder")
-    marker = out / HEADER_MARKER
     if (out / "dataset.json").is_file():
         _check_synth_dataset(out)
         write_header(out, cfg, pool, base_seed, split)
-        marker.unlink(missing_ok=True)  # killed after dataset.json, which is written last
+        (out / HEADER_MARKER).unlink(missing_ok=True)  # killed after dataset.json (written last)
         return
-    created = not out.exists()
-    resumed = not created and marker.is_file()
-    if not created and not resumed and any(out.iterdir()):
+    # The marker or the lock file: a header being written by another shard now, or one a kill
+    # interrupted; both are ours (write_header sorts them out under the lock).
+    ours = (out / HEADER_MARKER).is_file() or (out / records.DATASET_LOCK).is_file()
+    if out.is_dir() and not ours and any(out.iterdir()):
         raise ValueError(
             f"--out: {out} is not empty and holds no {GENERATOR_NAME} dataset (no dataset.json); "
             "use a new or empty folder"
         )
     try:
-        out.mkdir(parents=True, exist_ok=True)
+        out.mkdir(parents=True)  # exclusive: of shards starting together, one creates it
+        created = True
+    except FileExistsError:
+        created = False
     except OSError as exc:
         raise ValueError(f"--out: cannot create {out} ({exc.strerror or exc})") from None
     try:
-        if resumed:  # a header that a kill interrupted: all of it is ours, write it again
-            shutil.rmtree(out / "models", ignore_errors=True)
-            _remove_tmp_files(out, ".dataset.json.*.tmp")
-        marker.touch()
         write_header(out, cfg, pool, base_seed, split)
     except BaseException:
-        # a failed or interrupted header leaves nothing behind (a kill leaves the marker)
-        if created:
-            shutil.rmtree(out, ignore_errors=True)
-        else:
-            shutil.rmtree(out / "models", ignore_errors=True)
-            marker.unlink(missing_ok=True)
+        if created and not (out / "dataset.json").exists():
+            shutil.rmtree(out, ignore_errors=True)  # a failed new header leaves nothing
         raise
-    marker.unlink(missing_ok=True)
 
 
 def _stop_workers(executor: ProcessPoolExecutor | None) -> None:

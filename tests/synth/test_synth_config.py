@@ -156,6 +156,51 @@ def test_empty_folder_and_interrupted_header_accepted(tmp_path):
     assert records.read_dataset_info(out).generator["name"] == "c2f synth"
 
 
+def test_a_shard_starting_beside_one_writing_the_header_waits_for_it(tmp_path, monkeypatch):
+    """Two shards started together on an empty folder: the second used to take the first's
+    half-written header (marker, models/) for a killed one and remove its models."""
+    import threading
+
+    from posecore import records
+    from synth import pipeline
+
+    out = tmp_path / "ds"
+    (out / "models").mkdir(parents=True)
+    (out / pipeline.HEADER_MARKER).touch()
+    partial = out / "models" / "obj_000099.ply"
+    partial.write_bytes(b"being written")
+    cfg = load_config(TINY)
+    pool = pipeline.build_pool(cfg, 0)
+    waiting, real_lock = threading.Event(), records.dataset_lock
+
+    def lock_and_tell(root):
+        waiting.set()  # the second shard has come to the lock
+        return real_lock(root)
+
+    monkeypatch.setattr(records, "dataset_lock", lock_and_tell)
+    errors = []
+
+    def second_shard():
+        try:
+            pipeline.prepare_out(out, cfg, pool, 0, "train")
+        except BaseException as exc:  # reported by the main thread
+            errors.append(exc)
+
+    with real_lock(out):  # the first shard, mid-header
+        worker = threading.Thread(target=second_shard)
+        worker.start()
+        assert waiting.wait(60)
+        worker.join(0.5)
+        assert worker.is_alive()  # blocked on the lock
+        assert partial.read_bytes() == b"being written"
+    worker.join(60)
+    assert not worker.is_alive() and not errors, errors
+    # the first shard stopped without finishing (as if killed): the second wrote it anew
+    info = records.read_dataset_info(out)
+    assert info.generator["name"] == "c2f synth" and not partial.exists()
+    assert not (out / pipeline.HEADER_MARKER).exists()
+
+
 def test_yaml_field_of_wrong_type_names_field_and_file(tmp_path, capsys):
     p = tmp_path / "bad.yaml"
     p.write_text('samples: "many"\n')
