@@ -58,16 +58,19 @@ def read_trace(path: str | Path) -> dict[tuple[str, int, int], list[dict]]:
     return out
 
 
-def target_stages(events: list[dict], gt_pose: np.ndarray, category: str, keypoints) -> dict:
-    """The stages (STAGES -> bool) and "lost" (one of LOST) of one target (gt_pose (4, 4))."""
+def target_stages(
+    events: list[dict], gt_pose: np.ndarray, category: str, keypoints, symmetry: str = "none"
+) -> dict:
+    """The stages (STAGES -> bool) and "lost" (one of LOST) of one target (gt_pose (4, 4));
+    errors modulo the category's symmetry (posecore.metrics.SYMMETRIES), as c2f eval's."""
     diameter = diagonal(keypoints.min(0), keypoints.max(0))  # as c2f eval's matching gate
 
     def right(ev: dict) -> bool:
         if ev.get("category") not in (None, category):
             return False
         pose = np.asarray(ev["pose"], float)
-        rot = float(metrics.rotation_error(pose[:3, :3], gt_pose[:3, :3]))
-        add = float(metrics.add_error(pose[None], gt_pose[None], keypoints)[0])
+        rot = float(metrics.rotation_error(pose[:3, :3], gt_pose[:3, :3], symmetry))
+        add = float(metrics.add_error(pose[None], gt_pose[None], keypoints, symmetry)[0])
         return rot < math.pi / 6 and add < diameter
 
     dropped = {e["id"] for e in events if e["event"] == "dropped" and e["reason"] != "confidence"}
@@ -106,7 +109,8 @@ def analyse(trace_path: str | Path, gt_root: str | Path) -> dict:
                     if o.cam_from_obj is None or (o.c2f is not None and o.c2f.role != "target"):
                         continue
                     cat = info.category_of(o.obj_id)
-                    st = target_stages(events, o.cam_from_obj, cat, kps[cat])
+                    sym = info.categories[cat].symmetry
+                    st = target_stages(events, o.cam_from_obj, cat, kps[cat], sym)
                     rows["all"].append(st)
                     if o.c2f is not None and o.c2f.level is not None:
                         rows[str(o.c2f.level)].append(st)

@@ -177,6 +177,10 @@ def test_trace_stages_of_a_target_lost_to_a_wrong_duplicate():
                            ev("final", 0, near, confidence=3.0)]  # fmt: skip
     assert target_stages(events, gt, "car", kp)["lost"] == "ok"
     assert target_stages(events, gt, "bicycle", kp)["lost"] == "coarse"  # other category
+    # A category symmetric under a half turn about z: the flipped pose is right everywhere.
+    st = target_stages(events[:4] + events[-1:], gt, "car", kp, "z2")
+    assert st["proposed"] and st["lost"] == "ok"
+    assert target_stages(events[:4], gt, "car", kp, "none")["proposed"] is False
 
 
 def _write_raw_predictions(path, R, t=(0.0, 0.0, 10000.0), n_images=2):
