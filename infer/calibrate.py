@@ -183,14 +183,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", help="calibration JSON (default: beside the checkpoint)")
     ap.add_argument("--max-images", type=int, help="use at most N images")
     ap.add_argument("--quiet", action="store_true")
+    from infer.cli import add_device_argument, check_device, iter_inputs
+
+    add_device_argument(ap)
     args = ap.parse_args(argv)
     try:
-        from infer.cli import iter_inputs
         from infer.config import load_infer_config
         from infer.paths import check_output_file
 
         if args.max_images is not None and args.max_images < 1:
             raise ValueError(f"--max-images: expected an integer >= 1, got {args.max_images}")
+        check_device(args.device)
         out = Path(args.out) if args.out else default_path(args.checkpoint)
         check_output_file(out, "--out")
         info = records.read_dataset_info(args.data)
@@ -203,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg = replace(load_infer_config(args.config), calibration=None)
         from infer.predictor import Predictor
 
-        predictor = Predictor(args.checkpoint, "cpu", cfg)
+        predictor = Predictor(args.checkpoint, args.device, cfg)
     except (ValueError, OSError) as exc:  # ConfigError, RecordError, CheckpointError too
         print(f"c2f calibrate: {exc}", file=sys.stderr)
         return 2

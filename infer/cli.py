@@ -42,7 +42,18 @@ from posecore.records import RecordError
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 
-def _check_device(text: str) -> None:
+def add_device_argument(ap: argparse.ArgumentParser) -> None:
+    """--device of c2f infer and c2f calibrate (checked by check_device)."""
+    ap.add_argument(
+        "--device",
+        default="cpu",
+        help="cpu | cuda | cuda:N: where the network and the whole estimator run (coarse "
+        "grid, refinement, pixel competition); the same code on either",
+    )
+
+
+def check_device(text: str) -> None:
+    """ValueError naming --device unless it is cpu, cuda or cuda:N."""
     import torch
 
     try:
@@ -138,7 +149,7 @@ def _prepare(args) -> tuple[InferConfig, list, records.DatasetInfo | None, dict 
         check_output_dir(args.viz, "--viz")
     if args.max_images is not None and args.max_images < 1:
         raise ValueError(f"--max-images: expected an integer >= 1, got {args.max_images}")
-    _check_device(args.device)
+    check_device(args.device)
     inp = Path(args.input)
     is_dataset = (inp / "dataset.json").is_file()
     if args.K is not None:
@@ -174,12 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", required=True, help="predictions JSON")
     ap.add_argument("--config", help="YAML preset (configs/infer/*.yaml)")
     ap.add_argument("--viz", help="folder for overlays")
-    ap.add_argument(
-        "--device",
-        default="cpu",
-        help="cpu | cuda | cuda:N: where the network and the whole estimator run (coarse "
-        "grid, refinement, pixel competition); the same code on either",
-    )
+    add_device_argument(ap)
     ap.add_argument("--init", choices=["generative", "boxes"], default="generative")
     ap.add_argument("--boxes", help="JSON of 2D boxes for --init boxes")
     ap.add_argument(

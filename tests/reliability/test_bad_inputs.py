@@ -423,6 +423,8 @@ CASES = [
          rf"evil\.pt: {CKPT} \({EVIL}", C_JSON),
     case("calibrate-not-a-dataset", "calibrate --checkpoint {RUN}/checkpoints/last.pt --data "
          "{W}/noimages --out {C}/c.json", 2, r"noimages/dataset\.json: file not found", C_JSON),
+    case("calibrate-device-gpu7", CALIB + " --checkpoint {RUN}/checkpoints/last.pt --device gpu7",
+         2, r"--device: expected cpu, cuda or cuda:N, got 'gpu7'", C_JSON),
     case("calibrate-max-images-zero", CALIB + " --checkpoint {RUN}/checkpoints/last.pt "
          "--max-images 0", 2, r"--max-images: expected an integer >= 1, got 0", C_JSON),
     case("calibrate-out-is-a-folder", "calibrate --checkpoint {RUN}/checkpoints/last.pt --data "
