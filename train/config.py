@@ -241,7 +241,8 @@ class OptimConfig:
     encoder_lr_ratio: float = _f(
         1.0,
         "the pretrained encoder's learning rate as a share of the decoder's (1: one rate; "
-        "< 1 keeps more of the ImageNet features)",
+        "< 1 keeps more of the ImageNet features; 0 freezes the encoder, BatchNorm included, "
+        "and skips its backward pass)",
     )
     clip_grad_norm: float = _f(5.0, "clip the gradient norm (0: off)")
     amp: bool = _f(

@@ -102,17 +102,18 @@ def parameter_groups(net: torch.nn.Module, encoder_lr_ratio: float) -> list[dict
     One group when the ratio is 1 (the checkpoints of earlier versions have one). Otherwise
     the encoder (`net.encoder`, ImageNet-initialised) and the rest (decoder and projection,
     trained from scratch): a slower encoder changes the pretrained features less, which are
-    learnt from photos rather than from our renders. Frozen parameters are left out."""
+    learnt from photos rather than from our renders. Frozen parameters are left out (at ratio
+    0 the loop freezes the whole encoder, so it has no group)."""
     trainable = [p for p in net.parameters() if p.requires_grad]
     if encoder_lr_ratio == 1.0:
         return [{"params": trainable, "lr_ratio": 1.0}]
     in_encoder = {id(p) for p in net.encoder.parameters()}
     encoder = [p for p in trainable if id(p) in in_encoder]
     rest = [p for p in trainable if id(p) not in in_encoder]
-    return [
-        {"params": encoder, "lr_ratio": float(encoder_lr_ratio)},
-        {"params": rest, "lr_ratio": 1.0},
-    ]
+    groups = [{"params": rest, "lr_ratio": 1.0}]
+    if encoder:
+        groups.insert(0, {"params": encoder, "lr_ratio": float(encoder_lr_ratio)})
+    return groups
 
 
 def _flat(d: dict, prefix: str = "") -> dict[str, object]:
@@ -263,6 +264,9 @@ def train(
         for m in net.encoder_batchnorms():
             for p in m.parameters():
                 p.requires_grad_(False)
+    encoder_frozen = o.encoder_lr_ratio == 0.0
+    if encoder_frozen:  # ImageNet features as they are; no backward pass through the encoder
+        net.encoder.requires_grad_(False)
     opt_cls = torch.optim.AdamW if o.optimizer == "adamw" else torch.optim.Adam
     # foreach: one fused update over all tensors (the per-tensor loop is slow on CPU).
     groups = parameter_groups(net, o.encoder_lr_ratio)
@@ -401,7 +405,7 @@ def train(
             for group in optimizer.param_groups:
                 group["lr"] = lr * group.get("lr_ratio", 1.0)
             model.train()
-            if cfg.model.freeze_encoder_bn:
+            if cfg.model.freeze_encoder_bn or encoder_frozen:
                 _freeze_encoder_bn(net)
             for micro in range(o.accumulate):
                 batch = next(batches)

@@ -260,6 +260,9 @@ def test_parameter_groups_split_encoder_and_decoder():
     assert {id(p) for p in enc["params"]} == {id(p) for p in net.encoder.parameters()}
     assert len(enc["params"]) + len(rest["params"]) == len(list(net.parameters()))
     assert rest["params"] and {id(p) for p in rest["params"]}.isdisjoint(map(id, enc["params"]))
+    net.encoder.requires_grad_(False)  # what the loop does at ratio 0
+    (only,) = parameter_groups(net, 0.0)
+    assert only["lr_ratio"] == 1.0 and len(only["params"]) == len(rest["params"])
 
 
 def _encoder_and_rest(net) -> tuple[dict, dict]:
@@ -275,16 +278,20 @@ def _changed(a: dict, b: dict) -> bool:
 @pytest.mark.slow  # 8 s: four 1-2 step runs
 def test_encoder_lr_ratio_scales_only_the_encoders_steps(tiny_config, tmp_path):
     """A 1-step and a 2-step run share their first step, so what the second step changes
-    shows which rates it had: ratio 0 leaves the encoder's weights exact, ratio 1 moves them;
-    the decoder moves in both."""
-    runs = {}
+    shows which rates it had: ratio 0 leaves the encoder's weights exact (frozen), ratio 1
+    moves them; the decoder moves in both."""
+    runs, buffers = {}, []
     for ratio in (0.0, 1.0):
         for steps in (1, 2):
             cfg = tiny_config(optim__max_steps=steps, optim__warmup_steps=1,
                               optim__encoder_lr_ratio=ratio, checkpoint_every=0)  # fmt: skip
             net = train(cfg, tmp_path / f"r{ratio}_{steps}", progress=False).model
             runs[ratio, steps] = _encoder_and_rest(net)
+            if ratio == 0.0:
+                assert not any(p.requires_grad for p in net.encoder.parameters())
+                buffers.append({n: b.clone() for n, b in net.encoder.named_buffers()})
     (enc1, rest1), (enc2, rest2) = runs[0.0, 1], runs[0.0, 2]
     assert not _changed(enc1, enc2) and _changed(rest1, rest2)
+    assert not _changed(*buffers)  # BatchNorm statistics too: the encoder is frozen
     (enc1, rest1), (enc2, rest2) = runs[1.0, 1], runs[1.0, 2]
     assert _changed(enc1, enc2) and _changed(rest1, rest2)
