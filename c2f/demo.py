@@ -8,7 +8,7 @@ skipped when a re-run finds it finished (DIR/stages.json):
     1. synth-train   training scenes (configs/synth/demo_train.yaml)
     2. synth-test    held-out test splits test_L0 .. test_L3 (configs/synth/demo_test.yaml):
                      the same scenes (seed) at every level, only the occluders differ
-    3. train         configs/train/cpu.yaml (scale augmentation on the fly), steps from --minutes
+    3. train         configs/train/cpu_diverse.yaml (TRAIN_CONFIG), steps from --minutes
     4. synth-val     validation splits val_L0 .. val_L3 (demo_test.yaml, another seed)
        calibrate     `c2f calibrate` on them: the estimates' probabilities (infer/calibrate.py)
     5. infer         coarse-to-fine with multi-object reasoning on the test splits (+ overlays)
@@ -37,6 +37,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 LEVELS = (0, 1, 2, 3)
+#: The demo's training recipe: cpu.yaml with the transfer augmentations and a slower encoder
+#: (docs/results.md, "Training levers": the recipe whose gain on unseen renders held on two
+#: training seeds and three eval seeds).
+TRAIN_CONFIG = "configs/train/cpu_diverse.yaml"
 
 
 def _c2f(*args: str) -> list[str]:
@@ -185,7 +189,7 @@ def _run(args: argparse.Namespace, stages: Stages) -> None:
                plan)  # fmt: skip
     run_dir = out / "run"
     train_cmd = _c2f(
-        "train", "--config", "configs/train/cpu.yaml", "--data", str(train_data),
+        "train", "--config", TRAIN_CONFIG, "--data", str(train_data),
         "--out", str(run_dir), "--max-steps", str(plan["steps"]), "--no-progress",
     )  # fmt: skip
     if plan["image_size"]:
@@ -260,13 +264,14 @@ def _overlays(ckpt: Path, test_data: Path, viz: Path, plan: dict) -> None:
 def write_report(out: Path, metrics_path: Path, stages: Stages, viz: Path, wall: float) -> None:
     m = json.loads(metrics_path.read_text())
     table = metrics_path.with_suffix(".md").read_text()
+    recipe = Path(TRAIN_CONFIG).name
     lines = [
         "# c2f demo report",
         "",
         f"Date: {time.strftime('%Y-%m-%d %H:%M')}, machine: {os.cpu_count()} CPU cores.",
         "Everything below was measured in this run: built-in procedural cars rendered with",
-        "Blender, a cpu.yaml model trained on them, coarse-to-fine inference with multi-object",
-        "reasoning on held-out scenes at occlusion levels L0-L3.",
+        f"Blender, a {recipe} model trained on them, coarse-to-fine inference with",
+        "multi-object reasoning on held-out scenes at occlusion levels L0-L3.",
         "",
         "## Metrics (rotation accuracy at pi/6 and pi/18, median rotation error, ADD)",
         "",

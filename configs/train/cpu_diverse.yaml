@@ -1,11 +1,12 @@
-# cpu.yaml with the transfer augmentations on (docs/method.md section 3): the same model,
-# schedule and canvas, but every sample drawn with stronger colour jitter, camera-like
-# degradations, cut-out occlusion and a replaced background, so that features learnt on
-# synthetic renders depend less on their look (lighting, colours, clean pixels, the renders'
-# backgrounds) and more on the object. Every op keeps K, pose and masks exact.
+# cpu.yaml with the transfer augmentations on (docs/method.md section 3) and a slower encoder:
+# the same model, schedule and canvas, but every sample drawn with stronger colour jitter,
+# camera-like degradations, cut-out occlusion and a replaced background, so that features
+# learnt on synthetic renders depend less on their look (lighting, colours, clean pixels, the
+# renders' backgrounds) and more on the object. Every op keeps K, pose and masks exact.
+# `c2f demo` trains this preset.
 #
-# Everything outside `augment` is cpu.yaml's (see its notes: EfficientNet-Lite0, 192 x 256,
-# 2 CPU cores). Its timing and accuracy figures were measured for cpu.yaml, not for this
+# Everything outside `augment` and `optim.encoder_lr_ratio` is cpu.yaml's (see its notes:
+# EfficientNet-Lite0, 192 x 256, 2 CPU cores). Its timing and accuracy figures were measured for cpu.yaml, not for this
 # preset, whose task is harder (accuracy on the toy set is not expected to match). Loading a
 # 192 x 256 toy sample took a median 20.5 ms here against 19.2 ms for cpu.yaml (25.5 ms with
 # every new op at p = 1; one thread, a shared 2-core machine), in the loader worker, hidden
@@ -66,6 +67,11 @@ optim:
   warmup_steps: 30
   schedule: cosine
   min_lr_ratio: 0.05
+  # The ImageNet encoder learns at a tenth of the decoder's rate: its features were learnt
+  # from photos, and at the full 1e-3 they drift toward our renders' look. Measured with
+  # bench/train_quality.py (docs/results.md): on the combined unseen-factor set L0 0.36 ->
+  # 0.52 over two training seeds and two eval seeds, 0.35 -> 0.62 on a third eval seed.
+  encoder_lr_ratio: 0.1
   clip_grad_norm: 5.0
   amp: false
 log_every: 10
