@@ -156,5 +156,6 @@ def test_the_console_script_reports_bad_input_without_a_traceback(tmp_path):
     assert res.stderr.strip().splitlines() == [
         "c2f train: error: " + str(preset) + ".optim: unknown key(s) ['lrr']; expected some of "
         "['accumulate', 'amp', 'amp_dtype', 'batch_size', 'betas', 'clip_grad_norm', "
-        "'encoder_lr_ratio', 'lr', 'max_steps', 'min_lr_ratio', 'optimizer', 'schedule', 'warmup_steps', 'weight_decay']"
+        "'encoder_lr_ratio', 'lr', 'max_steps', 'min_lr_ratio', 'optimizer', 'schedule', "
+        "'warmup_steps', 'weight_decay']"
     ]

@@ -16,6 +16,7 @@ import torch
 from testing.presets import REPO_ROOT as ROOT
 from testing.presets import TINY_TRAIN as TINY
 from testing.presets import tiny_train_config as make_tiny_config
+from train.backbones import build_feature_net
 from train.checkpoint import (
     CheckpointError,
     load_model,
@@ -25,7 +26,6 @@ from train.checkpoint import (
 )
 from train.cli import main
 from train.config import ConfigError
-from train.backbones import build_feature_net
 from train.loop import lr_at, parameter_groups, train
 
 #: One 12-step run, as CLI flags and as a config (the resume tests compare against it).
