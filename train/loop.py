@@ -268,9 +268,9 @@ def train(
     if encoder_frozen:  # ImageNet features as they are; no backward pass through the encoder
         net.encoder.requires_grad_(False)
     opt_cls = torch.optim.AdamW if o.optimizer == "adamw" else torch.optim.Adam
-    # foreach: one fused update over all tensors (the per-tensor loop is slow on CPU).
     groups = parameter_groups(net, o.encoder_lr_ratio)
-    params = [p for g in groups for p in g["params"]]
+    params = [p for g in groups for p in g["params"]]  # what the gradient clipping sees
+    # foreach: one fused update over all tensors (the per-tensor loop is slow on CPU).
     optimizer = opt_cls(
         groups,
         lr=o.lr,
