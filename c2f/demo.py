@@ -8,7 +8,8 @@ skipped when a re-run finds it finished (DIR/stages.json):
     1. synth-train   training scenes (configs/synth/demo_train.yaml)
     2. synth-test    held-out test splits test_L0 .. test_L3 (configs/synth/demo_test.yaml):
                      the same scenes (seed) at every level, only the occluders differ
-    3. train         configs/train/cpu_diverse.yaml (TRAIN_CONFIG), steps from --minutes
+    3. train         configs/train/cpu_diverse.yaml (TRAIN_CONFIG): its optim.max_steps at
+                     --minutes 30, scaled with --minutes
     4. synth-val     validation splits val_L0 .. val_L3 (demo_test.yaml, another seed)
        calibrate     `c2f calibrate` on them: the estimates' probabilities (infer/calibrate.py)
     5. infer         coarse-to-fine with multi-object reasoning on the test splits (+ overlays)
@@ -37,9 +38,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 LEVELS = (0, 1, 2, 3)
-#: The demo's training recipe: cpu.yaml with the transfer augmentations and a slower encoder
-#: (docs/results.md, "Training levers": the recipe whose gain on unseen renders held on two
-#: training seeds and three eval seeds).
+#: The demo's training recipe: cpu.yaml with the transfer augmentations and a frozen ImageNet
+#: encoder (docs/results.md, "Training levers": the recipe whose gain on unseen renders held on
+#: two training seeds and three eval seeds).
 TRAIN_CONFIG = "configs/train/cpu_diverse.yaml"
 
 
@@ -119,6 +120,22 @@ class Stages:
         print(f"[demo] {name}: {seconds:.0f} s", flush=True)
 
 
+def preset_steps(config: str | Path = TRAIN_CONFIG) -> int:
+    """`optim.max_steps` of a training preset: the demo's step count at --minutes 30.
+
+    Read from the YAML itself (not through `train.config`, which `c2f` does not import), so
+    that a preset whose steps are cheaper (a frozen encoder) gets more of them in the same
+    time without a second number to keep in step here.
+    """
+    import yaml  # lazily: `c2f --help` stays light
+
+    path = ROOT / config
+    steps = (yaml.safe_load(path.read_text()) or {}).get("optim", {}).get("max_steps")
+    if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
+        raise DemoInputError(f"{path}: optim.max_steps must be a positive integer, got {steps!r}")
+    return steps
+
+
 def plan_for(minutes: float, tiny: bool) -> dict:
     """Sizes of every stage for a time budget (measured on 2 CPU cores, see the README)."""
     if tiny:
@@ -131,7 +148,7 @@ def plan_for(minutes: float, tiny: bool) -> dict:
         "train_scenes": int(160 * scale),
         "test_scenes": int(12 * max(1.0, scale)),
         "val_scenes": int(8 * max(1.0, scale)),
-        "steps": int(700 * scale),
+        "steps": max(1, int(preset_steps() * scale)),
         "resolution": "320x240",
         "samples": 8,
         "image_size": None,

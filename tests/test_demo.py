@@ -122,3 +122,23 @@ def test_a_failed_stage_exits_1_naming_it(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("c2f demo: failed: stage synth-train: ")
     assert not (out / "stages.json").exists()  # the failed stage is not recorded as done
+
+
+def test_the_demo_trains_its_presets_steps_at_30_minutes_scaled_with_the_budget(tmp_path):
+    import yaml
+
+    preset = yaml.safe_load((ROOT / demo.TRAIN_CONFIG).read_text())
+    steps = preset["optim"]["max_steps"]
+    assert demo.preset_steps() == steps
+    assert demo.plan_for(30.0, tiny=False)["steps"] == steps
+    assert demo.plan_for(15.0, tiny=False)["steps"] == steps // 2
+    assert demo.plan_for(1.0, tiny=False)["steps"] == int(steps * 0.2)  # the 0.2 floor
+    assert demo.plan_for(30.0, tiny=True)["steps"] == 4
+
+
+@pytest.mark.parametrize("optim", ["{}", "{max_steps: 0}", "{max_steps: many}", "{max_steps: 1.5}"])
+def test_a_preset_without_positive_integer_steps_is_named(optim, tmp_path):
+    bad = tmp_path / "preset.yaml"
+    bad.write_text(f"optim: {optim}\n")
+    with pytest.raises(demo.DemoInputError, match=r"preset\.yaml: optim\.max_steps must be"):
+        demo.preset_steps(bad)

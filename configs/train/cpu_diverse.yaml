@@ -1,16 +1,17 @@
-# cpu.yaml with the transfer augmentations on (docs/method.md section 3) and a slower encoder:
-# the same model, schedule and canvas, but every sample drawn with stronger colour jitter,
-# camera-like degradations, cut-out occlusion and a replaced background, so that features
-# learnt on synthetic renders depend less on their look (lighting, colours, clean pixels, the
-# renders' backgrounds) and more on the object. Every op keeps K, pose and masks exact.
-# `c2f demo` trains this preset.
+# cpu.yaml with the transfer augmentations on (docs/method.md section 3) and a frozen encoder:
+# the same model and canvas, but every sample drawn with stronger colour jitter, camera-like
+# degradations, cut-out occlusion and a replaced background, so that features learnt on
+# synthetic renders depend less on their look (lighting, colours, clean pixels, the renders'
+# backgrounds) and more on the object. Every op keeps K, pose and masks exact. The ImageNet
+# encoder stays as it was learnt from photos; only the decoder (and the vertex features)
+# learn, in 1500 steps: a frozen encoder's step costs 0.42x a learning one's, so this is
+# cpu.yaml's 700 steps' wall time. `c2f demo` trains this preset, its max_steps at 30 minutes.
 #
-# Everything outside `augment` and `optim.encoder_lr_ratio` is cpu.yaml's (see its notes:
-# EfficientNet-Lite0, 192 x 256, 2 CPU cores). Its timing and accuracy figures were measured for cpu.yaml, not for this
-# preset, whose task is harder (accuracy on the toy set is not expected to match). Loading a
-# 192 x 256 toy sample took a median 20.5 ms here against 19.2 ms for cpu.yaml (25.5 ms with
-# every new op at p = 1; one thread, a shared 2-core machine), in the loader worker, hidden
-# behind about 100 ms of training per image (cpu.yaml: ~9.5 images/s).
+# Everything outside `augment`, `optim.max_steps` and `optim.encoder_lr_ratio` is cpu.yaml's
+# (see its notes: EfficientNet-Lite0, 192 x 256, 2 CPU cores). Loading a 192 x 256 toy sample
+# took a median 20.5 ms here against 19.2 ms for cpu.yaml (25.5 ms with every new op at
+# p = 1; one thread, a shared 2-core machine), in the loader worker, hidden behind the
+# training step.
 data:
   image_size: [192, 256]
   workers: 1
@@ -63,15 +64,17 @@ optim:
   weight_decay: 1.0e-4
   batch_size: 8
   accumulate: 1
-  max_steps: 700
+  max_steps: 1500
   warmup_steps: 30
   schedule: cosine
   min_lr_ratio: 0.05
-  # The ImageNet encoder learns at a tenth of the decoder's rate: its features were learnt
-  # from photos, and at the full 1e-3 they drift toward our renders' look. Measured with
-  # bench/train_quality.py (docs/results.md): on the combined unseen-factor set L0 0.36 ->
-  # 0.52 over two training seeds and two eval seeds, 0.35 -> 0.62 on a third eval seed.
-  encoder_lr_ratio: 0.1
+  # The ImageNet encoder is frozen (weights and BatchNorm statistics; its backward pass is
+  # skipped): its features were learnt from photos, and at the full 1e-3 they drift toward
+  # our renders' look. Measured with bench/train_quality.py (docs/results.md), two training
+  # seeds each: on the combined unseen-factor set, L0 0.36 (encoder at 1e-3, 636 steps) ->
+  # 0.52 (at 1e-4, 636 steps) -> 0.50 (frozen, 1500 steps, the same wall time), and 0.58 on
+  # both seeds of the larger eval seed 302; in domain, L0 0.81 -> 0.80 -> 0.90.
+  encoder_lr_ratio: 0.0
   clip_grad_norm: 5.0
   amp: false
 log_every: 10

@@ -365,14 +365,16 @@ def test_dataset_rejects_bad_flags_and_a_missing_background_folder(tiny_config, 
         _dataset(tiny_config, background_p=0.5, backgrounds=str(tmp_path / "nowhere"))
 
 
-def test_cpu_diverse_is_cpu_with_the_new_augmentations_on_and_a_slower_encoder():
+def test_cpu_diverse_is_cpu_with_the_new_augmentations_on_and_a_frozen_encoder():
     cpu = to_dict(load_config(REPO_ROOT / "configs/train/cpu.yaml"))
     diverse_cfg = load_config(REPO_ROOT / "configs/train/cpu_diverse.yaml")
     diverse_cfg.validate()
     diverse_cfg.augment.validate()
     diverse = to_dict(diverse_cfg)
-    assert diverse["optim"].pop("encoder_lr_ratio") == 0.1
+    assert diverse["optim"].pop("encoder_lr_ratio") == 0.0
     assert cpu["optim"].pop("encoder_lr_ratio") == 1.0
+    # A frozen encoder's step costs about 0.42x: 1500 steps take cpu.yaml's 700 steps' time.
+    assert (diverse["optim"].pop("max_steps"), cpu["optim"].pop("max_steps")) == (1500, 700)
     assert {k: v for k, v in diverse.items() if k != "augment"} == {
         k: v for k, v in cpu.items() if k != "augment"
     }
