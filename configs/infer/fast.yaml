@@ -1,15 +1,11 @@
 # Faster on a CPU: a coarser rotation grid and shorter refinement (early stopping still on).
-# Three in-plane rotations (-20, 0, 20 degrees), as in the paper's grid: the coarse stage is a
-# small share of the time, and with one (theta 0) every proposal starts upright. On three eval
-# seeds the combined unseen-factor set gained 1-2 L0 targets each, and in-domain mAP rose on
-# every seed, at the same inference time (docs/results.md, "Transfer").
 # image_scale 1.0: images at their own resolution (padded to multiples of 32) rather than fitted
 # into the training canvas; on the demo's 320 x 240 renders (trained at scale 0.8) this raised
 # accuracy at pi/6 on L0 from 0.71 to 0.95 at the same speed (docs/results.md).
 grid:
   azimuths: 8
   elevations: 2
-  thetas: 3
+  thetas: 1
   locations: [9, 9]
   distances: 7
 coarse:

@@ -82,7 +82,7 @@ def test_presets_load_to_their_values(tmp_path):
     assert load_infer_config(None) == InferConfig()
     fast = load_infer_config(ROOT / "configs/infer/fast.yaml")
     assert fast == InferConfig(
-        grid=GridConfig(azimuths=8, elevations=2, thetas=3, distances=7),
+        grid=GridConfig(azimuths=8, elevations=2, thetas=1, distances=7),
         coarse=CoarseConfig(max_peaks=4),
         refine=RefineConfig(steps=150, milestones=(60, 110)),
         estimate=EstimateConfig(second_round_steps=60),
