@@ -35,6 +35,11 @@ optim:
   warmup_steps: 30
   schedule: cosine
   min_lr_ratio: 0.05
+  # The ImageNet encoder learns at a tenth of the decoder's rate (1e-4): its photo-learnt
+  # features drift less toward our renders' look. bench/train_quality.py, two training seeds x
+  # two eval seeds (docs/results.md): in domain L2 0.47 -> 0.59 and mAP 0.72 -> 0.80, on the
+  # combined unseen-factor set L0 0.20 -> 0.30 and mAP 0.15 -> 0.30; in-domain L0 level.
+  encoder_lr_ratio: 0.1
   clip_grad_norm: 5.0
   amp: false
 log_every: 10

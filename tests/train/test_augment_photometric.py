@@ -372,7 +372,7 @@ def test_cpu_diverse_is_cpu_with_the_new_augmentations_on_and_a_frozen_encoder()
     diverse_cfg.augment.validate()
     diverse = to_dict(diverse_cfg)
     assert diverse["optim"].pop("encoder_lr_ratio") == 0.0
-    assert cpu["optim"].pop("encoder_lr_ratio") == 1.0
+    assert cpu["optim"].pop("encoder_lr_ratio") == 0.1
     # A frozen encoder's step costs about 0.42x: 1500 steps take cpu.yaml's 700 steps' time.
     assert (diverse["optim"].pop("max_steps"), cpu["optim"].pop("max_steps")) == (1500, 700)
     assert {k: v for k, v in diverse.items() if k != "augment"} == {
