@@ -123,17 +123,20 @@ class Stages:
 def preset_steps(config: str | Path = TRAIN_CONFIG) -> int:
     """`optim.max_steps` of a training preset: the demo's step count at --minutes 30.
 
-    Read from the YAML itself (not through `train.config`, which `c2f` does not import), so
-    that a preset whose steps are cheaper (a frozen encoder) gets more of them in the same
-    time without a second number to keep in step here.
+    Read by `train.config`, the loader `c2f train` uses (imported lazily, as `c2f` dispatches),
+    so a preset without the key gets the same default and a bad value the same check; a
+    preset whose steps are cheaper (a frozen encoder) gets more of them in the same time.
     """
-    import yaml  # lazily: `c2f --help` stays light
+    import importlib
 
+    config_module = importlib.import_module("train.config")
     path = ROOT / config
-    steps = (yaml.safe_load(path.read_text()) or {}).get("optim", {}).get("max_steps")
-    if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
-        raise DemoInputError(f"{path}: optim.max_steps must be a positive integer, got {steps!r}")
-    return steps
+    try:
+        cfg = config_module.load_config(path)
+        cfg.validate()
+    except config_module.ConfigError as exc:
+        raise DemoInputError(f"{path}: {exc}") from None
+    return cfg.optim.max_steps
 
 
 def plan_for(minutes: float, tiny: bool) -> dict:

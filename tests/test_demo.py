@@ -129,6 +129,7 @@ def test_the_demo_trains_its_presets_steps_at_30_minutes_scaled_with_the_budget(
 
     preset = yaml.safe_load((ROOT / demo.TRAIN_CONFIG).read_text())
     steps = preset["optim"]["max_steps"]
+    assert steps == 1500  # the value written in the preset, read without train.config
     assert demo.preset_steps() == steps
     assert demo.plan_for(30.0, tiny=False)["steps"] == steps
     assert demo.plan_for(15.0, tiny=False)["steps"] == steps // 2
@@ -136,9 +137,23 @@ def test_the_demo_trains_its_presets_steps_at_30_minutes_scaled_with_the_budget(
     assert demo.plan_for(30.0, tiny=True)["steps"] == 4
 
 
-@pytest.mark.parametrize("optim", ["{}", "{max_steps: 0}", "{max_steps: many}", "{max_steps: 1.5}"])
-def test_a_preset_without_positive_integer_steps_is_named(optim, tmp_path):
+@pytest.mark.parametrize(
+    "optim, expected",
+    [("{max_steps: 0}", "expected >= 1, got 0"), ("{max_steps: -3}", "expected >= 1, got -3"),
+     ("{max_steps: many}", "expected an integer, got 'many'"),
+     ("{max_steps: 1.5}", "expected an integer, got 1.5")],
+)  # fmt: skip
+def test_a_preset_without_positive_integer_steps_is_named(optim, expected, tmp_path):
     bad = tmp_path / "preset.yaml"
     bad.write_text(f"optim: {optim}\n")
-    with pytest.raises(demo.DemoInputError, match=r"preset\.yaml: optim\.max_steps must be"):
+    with pytest.raises(demo.DemoInputError, match=r"preset\.yaml: .*optim\.max_steps: ") as err:
         demo.preset_steps(bad)
+    assert expected in str(err.value)
+
+
+def test_a_preset_without_max_steps_gets_the_default_c2f_train_would_use(tmp_path):
+    from train.config import TrainConfig
+
+    preset = tmp_path / "preset.yaml"
+    preset.write_text("optim: {}\n")
+    assert demo.preset_steps(preset) == TrainConfig().optim.max_steps
