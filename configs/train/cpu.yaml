@@ -38,7 +38,10 @@ optim:
   # The ImageNet encoder learns at a tenth of the decoder's rate (1e-4): its photo-learnt
   # features drift less toward our renders' look. bench/train_quality.py, two training seeds x
   # two eval seeds (docs/results.md): in domain L2 0.47 -> 0.59 and mAP 0.72 -> 0.80, on the
-  # combined unseen-factor set L0 0.20 -> 0.30 and mAP 0.15 -> 0.30; in-domain L0 level.
+  # combined unseen-factor set L0 0.20 -> 0.30 and mAP 0.15 -> 0.30; in-domain L0 level. On
+  # the fresh eval seed 302 the transfer gains held (combined set L0 0.35 -> 0.46,
+  # single-colour bodies 0.81 -> 0.92) but the in-domain ones did not (L0 / L2 one target
+  # lower each, mAP 0.91 -> 0.82, against the session-8 demo model at ratio 1).
   encoder_lr_ratio: 0.1
   clip_grad_norm: 5.0
   amp: false
