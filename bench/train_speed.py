@@ -68,8 +68,10 @@ def measure(cfg: TrainConfig, data: Path, work: Path, steps: int, warmup: int) -
     per_step = [images / float(r["images_per_s"]) for r in rows]
     s_per_step = sum(per_step) / len(per_step)
     return {
-        "images_per_s": round(images / s_per_step, 3),
-        "s_per_step": round(s_per_step, 3),
+        # Five significant figures each, so images_per_s == images / s_per_step holds to
+        # 1e-4 however short a step is (three decimals of a 0.18 s step were 0.3% off).
+        "images_per_s": float(f"{images / s_per_step:.5g}"),
+        "s_per_step": float(f"{s_per_step:.5g}"),
         "batch_size": cfg.optim.batch_size,
         "accumulate": cfg.optim.accumulate,
         "image_size": cfg.data.image_size,
