@@ -251,6 +251,13 @@ class EstimateConfig:
     duplicate_iou: float = _f(
         0.5, "objects whose masks overlap more than this (IoU) are one object: the better is kept"
     )
+    flip_steps: int = _f(
+        60,
+        "each object a proposal round finds is checked against its front/back flip (a half "
+        "turn about its vertical axis at its refined location and distance), refined for this "
+        "many Adam steps at the initial learning rate; the better by the duplicate rule is kept "
+        "(0: no check)",
+    )
     min_confidence: float = _f(
         0.0,
         "objects whose evidence per feature-map pixel is below this are dropped: before the "
@@ -294,6 +301,8 @@ class EstimateConfig:
         )
         n = self.proposal_rounds
         _require(n >= 1, "estimate.proposal_rounds", "an integer >= 1", n)
+        n = self.flip_steps
+        _require(n >= 0, "estimate.flip_steps", "an integer >= 0", n)
         p = self.min_probability
         _require(0 <= p <= 1, "estimate.min_probability", "a number in [0, 1]", p)
 

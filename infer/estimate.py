@@ -4,6 +4,8 @@ with multi-object reasoning (docs/method.md sections 5 and 6).
     proposals (coarse grid, or one per 2D box)
     -> round 1: all proposals refined together as one batch
     -> duplicates merged (their object masks overlap)
+    -> flip check: each new object against its front/back flip (a half turn about its
+       vertical axis, refined from its refined location and distance); the better is kept
     -> pixel competition: each object's mask = pixels where its score beats clutter and 0;
        an overlap goes to the object with the higher sum over the overlap + 0.5 x the sum over
        the rest of its mask
@@ -219,11 +221,7 @@ def _merge_duplicates(
     """Keep hypotheses (best first: the highest evidence, or with rule "paper" the lowest
     loss) whose masks overlap no kept one above iou, and drop those with empty masks."""
     kept: list[_Hypothesis] = []
-
-    def rank(h: _Hypothesis) -> float:
-        return h.loss if rule == "paper" else -_confidence(h, h.mask, rule)
-
-    for h in sorted(hyps, key=rank):
+    for h in sorted(hyps, key=lambda h: _rank(h, rule)):
         if not h.mask.any():
             trace.note("dropped", h, reason="no_mask")
             continue
@@ -238,6 +236,59 @@ def _merge_duplicates(
         else:
             trace.note("dropped", h, reason="duplicate", by=dup.hid)
     return kept
+
+
+#: A half turn about the object's vertical (z) axis: azimuth + pi in PASCAL3D+ terms.
+_HALF_TURN_Z = np.diag([-1.0, -1.0, 1.0])
+
+
+def _check_flips(
+    found: list[_Hypothesis],
+    check: list[_Hypothesis],
+    first_id: int,
+    K: torch.Tensor,
+    config: RefineConfig,
+    steps: int,
+    rule: ConfidenceRule,
+    trace: Trace | NullTrace = NULL_TRACE,
+) -> list[_Hypothesis]:
+    """found with each hypothesis of `check` (a sublist) replaced by its front/back flip when
+    the flip, refined for `steps` steps at the initial learning rate, ranks higher (the
+    duplicate rule's ranking); the flips take ids first_id, first_id + 1, ...
+
+    Why: a car's cuboid is nearly symmetric front to back, so a hypothesis refined into the
+    wrong facing is a local minimum that refinement does not leave; its flip at the same
+    location and distance starts where the right answer is, which the coarse grid's second
+    proposal at the peak does not (its distance is the grid's, not the refined one).
+    """
+    if not check:
+        return found
+    pose0 = check[0].pose
+    half_turn = torch.as_tensor(_HALF_TURN_Z, dtype=pose0.dtype, device=pose0.device)
+    flips = []
+    for i, h in enumerate(check):
+        pose = h.pose.detach().clone()
+        pose[:3, :3] = pose[:3, :3] @ half_turn
+        f = _Hypothesis(h.model, h.scores, pose, h.coarse_score, float("inf"),
+                        hid=first_id + i, round=h.round)  # fmt: skip
+        trace.note("proposed", f, coarse_score=round(h.coarse_score, 6), flip_of=h.hid)
+        flips.append(f)
+    _refine_batch(flips, K, config, steps, ())
+    trace.note_all("refined", flips, rule)
+    better = {}
+    for h, f in zip(check, flips, strict=True):
+        if _rank(f, rule) < _rank(h, rule):
+            better[id(h)] = f
+            trace.note("dropped", h, reason="duplicate", by=f.hid)
+        else:
+            trace.note("dropped", f, reason="duplicate", by=h.hid)
+    return [better.get(id(h), h) for h in found]
+
+
+def _rank(h: _Hypothesis, rule: ConfidenceRule) -> float:
+    """The duplicate rule's order, best first: the highest evidence, or with rule "paper" the
+    lowest loss."""
+    return h.loss if rule == "paper" else -_confidence(h, h.mask, rule)
 
 
 def _confidence(
@@ -329,6 +380,12 @@ def estimate(
         found = _merge_duplicates(found + new, est.duplicate_iou, rule, trace)
         if len(found) == before:
             break  # nothing new: the evidence is explained
+        if est.flip_steps:
+            added = [h for h in found if h.round == round_index]
+            found = _check_flips(found, added, n_made, Kt, fine, est.flip_steps, rule, trace)
+            n_made += len(added)
+            # a flip may now cover an object found earlier
+            found = _merge_duplicates(found, est.duplicate_iou, rule, trace)
     # Unsupported hypotheses take no part in the pixel competition (they would take pixels
     # from the true objects and bend their second round).
     supported = []

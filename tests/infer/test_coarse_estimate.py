@@ -367,3 +367,58 @@ def test_a_trace_only_records(mesh, vfeat):
         assert a.score == b.score and f["confidence"] == round(b.score, 4)
         np.testing.assert_allclose(np.asarray(f["pose"]), b.cam_from_obj, atol=1e-6)
     assert {e["event"] for e in trace.events} >= {"proposed", "refined", "round2", "final"}
+
+
+def _flip_run(mesh, vfeat, start: np.ndarray, flip_steps: int):
+    """One object on the map at gt; the estimator started at `start` (a box proposal) with
+    the flip check on (flip_steps > 0) or off, every hypothesis kept whatever its support
+    (min_confidence -inf, so that a wrong one is seen); returns (gt, estimates, events)."""
+    from infer.coarse import Proposal
+
+    rng = np.random.default_rng(11)
+    gt = pascal3d.to_cam_from_obj(Viewpoint(2.2, 0.25, 0.05, 26.0, 28.0, 20.0, 375.0), K)
+    fmap, clutter, _, _ = synthetic_feature_map(mesh, vfeat, [gt], K, (H, W), rng, 0.06, 0.0)
+    model = CategoryModel("car", mesh, vfeat, clutter)
+    pose = start(gt) if callable(start) else start
+    init = {"car": [Proposal(pose, 1.0, 0, 0, (0.0, 0.0))]}
+    config = InferConfig(refine=RefineConfig(steps=40, milestones=(30,)),
+                         estimate=EstimateConfig(second_round_steps=1, flip_steps=flip_steps,
+                                                 min_confidence=-math.inf))  # fmt: skip
+    trace = Trace()
+    found = estimate(fmap, K, [model], config, init, trace)
+    return gt, found, trace.events
+
+
+def _flipped(pose: np.ndarray) -> np.ndarray:
+    """pose turned half about the object's vertical axis (azimuth + pi)."""
+    out = pose.copy()
+    out[:3, :3] = out[:3, :3] @ np.diag([-1.0, -1.0, 1.0])
+    return out
+
+
+def test_the_flip_check_turns_a_hypothesis_refined_into_the_wrong_facing(mesh, vfeat):
+    """Closed loop: started facing backwards at the true location and distance, refinement
+    alone stays backwards (a local minimum of the near-symmetric cuboid: error > 150 deg);
+    with the flip check the flip, refined from there, wins and the answer is right. The
+    trace shows the flip proposed (flip_of the original) and the original dropped by it."""
+    gt, plain, _ = _flip_run(mesh, vfeat, _flipped, flip_steps=0)
+    assert len(plain) == 1
+    assert math.degrees(metrics.rotation_error(plain[0].cam_from_obj[:3, :3], gt[:3, :3])) > 150
+    gt, checked, events = _flip_run(mesh, vfeat, _flipped, flip_steps=20)
+    assert len(checked) == 1
+    assert math.degrees(metrics.rotation_error(checked[0].cam_from_obj[:3, :3], gt[:3, :3])) < 5
+    assert checked[0].score > plain[0].score
+    flip = next(e for e in events if e["event"] == "proposed" and "flip_of" in e)
+    assert flip["flip_of"] == 0 and flip["id"] == 1
+    dropped = [(e["id"], e["reason"], e["by"]) for e in events if e["event"] == "dropped"]
+    assert dropped == [(0, "duplicate", 1)]
+
+
+def test_the_flip_check_keeps_a_hypothesis_that_faces_the_right_way(mesh, vfeat):
+    """Started at the true pose, the flip ranks lower and is dropped by the original."""
+    gt, found, events = _flip_run(mesh, vfeat, lambda gt: gt, flip_steps=20)
+    assert len(found) == 1
+    assert math.degrees(metrics.rotation_error(found[0].cam_from_obj[:3, :3], gt[:3, :3])) < 5
+    dropped = [(e["id"], e["reason"], e["by"]) for e in events if e["event"] == "dropped"]
+    assert dropped == [(1, "duplicate", 0)]
+    assert [e["id"] for e in events if e["event"] == "final"] == [0]
