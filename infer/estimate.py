@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from infer.coarse import GridScorer, Proposal, propose
+from infer.coarse import HALF_TURN_Z, GridScorer, Proposal, propose
 from infer.config import ConfidenceRule, GridConfig, InferConfig, RefineConfig
 from infer.grid import PoseCache, build_cache, fov_bucket
 from infer.refine import ImageScores, object_scores, refine
@@ -238,10 +238,6 @@ def _merge_duplicates(
     return kept
 
 
-#: A half turn about the object's vertical (z) axis: azimuth + pi in PASCAL3D+ terms.
-_HALF_TURN_Z = np.diag([-1.0, -1.0, 1.0])
-
-
 def _check_flips(
     found: list[_Hypothesis],
     check: list[_Hypothesis],
@@ -264,7 +260,7 @@ def _check_flips(
     if not check:
         return found
     pose0 = check[0].pose
-    half_turn = torch.as_tensor(_HALF_TURN_Z, dtype=pose0.dtype, device=pose0.device)
+    half_turn = torch.as_tensor(HALF_TURN_Z, dtype=pose0.dtype, device=pose0.device)
     flips = []
     for i, h in enumerate(check):
         pose = h.pose.detach().clone()
