@@ -1,8 +1,9 @@
 """Benchmark of inference: feature extraction (cpu.yaml's EfficientNet-Lite0 network on a
 320 x 448 image), the coarse stage, and the fine stage per object for 1 and 3 objects per image,
 with proposals refined one by one vs batched, and the whole estimator (infer.estimate: both
-proposal rounds, refinement, pixel competition, second round) with the default config on the
-3-object map, measured in the same run. Prints one JSON line.
+proposal rounds, refinement, flip check, pixel competition, second round) with the default
+config on the 3-object map, and without its flip check, measured in the same run. Prints one
+JSON line.
 
 The feature maps of the coarse and fine timings are synthetic (rendered vertex features at
 known poses, testing.features) so that the figures need no trained checkpoint; the network's
@@ -14,6 +15,7 @@ timing does not depend on its weights.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -124,6 +126,14 @@ def main() -> None:
         estimate(fmap, K, [model], icfg)  # warm-up: the cache
         out["estimate_s_3obj"] = median_time(lambda: estimate(fmap, K, [model], icfg), reps)
         out["estimate_s_per_object_3obj"] = out["estimate_s_3obj"] / 3
+        # the front/back flip check's share: the same estimator without it, in the same run
+        no_flip = dataclasses.replace(
+            icfg, estimate=dataclasses.replace(icfg.estimate, flip_steps=0)
+        )
+        out["estimate_s_3obj_no_flip_check"] = median_time(
+            lambda: estimate(fmap, K, [model], no_flip), reps
+        )
+        out["flip_check_time_ratio"] = out["estimate_s_3obj"] / out["estimate_s_3obj_no_flip_check"]
     print(json.dumps(out))
 
 

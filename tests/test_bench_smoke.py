@@ -104,11 +104,14 @@ def test_infer_speed_bench_smoke():
                  "date": DATE, "features_s": POS, "coarse_cache_build_s": POS, "coarse_s": POS,
                  "coarse_grid": ("ints", 6), **per_object, "fine_steps": int,
                  "pipeline_s_per_object_3obj": POS, "estimate_s_3obj": POS,
-                 "estimate_s_per_object_3obj": POS})  # fmt: skip
+                 "estimate_s_per_object_3obj": POS, "estimate_s_3obj_no_flip_check": POS,
+                 "flip_check_time_ratio": POS})  # fmt: skip
     assert out["bench"] == "infer_speed" and all(g > 0 for g in out["coarse_grid"])
     whole = (out["features_s"] + out["coarse_s"]) / 3 + out["fine_batched_s_per_object_3obj"]
     assert out["pipeline_s_per_object_3obj"] == pytest.approx(whole)
     assert out["estimate_s_per_object_3obj"] == pytest.approx(out["estimate_s_3obj"] / 3)
+    ratio = out["estimate_s_3obj"] / out["estimate_s_3obj_no_flip_check"]
+    assert out["flip_check_time_ratio"] == pytest.approx(ratio)
 
 
 @pytest.mark.slow
