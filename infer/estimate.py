@@ -374,14 +374,15 @@ def estimate(
         trace.note_all("refined", new, rule)
         before = len(found)
         found = _merge_duplicates(found + new, est.duplicate_iou, rule, trace)
-        if len(found) == before:
-            break  # nothing new: the evidence is explained
-        if est.flip_steps:
-            added = [h for h in found if h.round == round_index]
+        grew = len(found) > before
+        added = [h for h in found if h.round == round_index]
+        if est.flip_steps and added:
             found = _check_flips(found, added, n_made, Kt, fine, est.flip_steps, rule, trace)
             n_made += len(added)
             # a flip may now cover an object found earlier
             found = _merge_duplicates(found, est.duplicate_iou, rule, trace)
+        if not grew:
+            break  # nothing new: the evidence is explained
     # Unsupported hypotheses take no part in the pixel competition (they would take pixels
     # from the true objects and bend their second round).
     supported = []
