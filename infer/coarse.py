@@ -171,24 +171,14 @@ def _proposals_at(
         yield Proposal(pascal3d.to_cam_from_obj(vp, K), float(flat[best]), ri, ki, (u, v), li)
 
 
-#: A half turn about the object's vertical (z) axis: azimuth + pi in PASCAL3D+ terms.
-HALF_TURN_Z = np.diag([-1.0, -1.0, 1.0])
-
-
-def distinct_rotations(
-    proposals: Iterable[Proposal], k: int, gap_deg: float, flips_alike: bool = False
-) -> list[Proposal]:
+def distinct_rotations(proposals: Iterable[Proposal], k: int, gap_deg: float) -> list[Proposal]:
     """The first k of `proposals` (best first) whose rotations are at least gap_deg apart, so
-    that the fine stage gets distinct starts; with flips_alike a rotation within gap_deg of
-    a kept one's front/back flip (HALF_TURN_Z) is not distinct either (the estimator's flip
-    check tries that flip anyway)."""
+    that the fine stage gets distinct starts."""
     out: list[Proposal] = []
-    kept: list[np.ndarray] = []
     for p in proposals:
         R = p.cam_from_obj[:3, :3]
-        if any(_angle_deg(R, Q) < gap_deg for Q in kept):
+        if any(_angle_deg(R, q.cam_from_obj[:3, :3]) < gap_deg for q in out):
             continue
-        kept += [R, R @ HALF_TURN_Z] if flips_alike else [R]
         out.append(p)
         if len(out) == k:
             break
@@ -203,9 +193,7 @@ def _angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
 def _select_at(scores, li, cache, locations, K, W, config: CoarseConfig) -> list[Proposal]:
     """At location li: the per_peak best rotations at least min_rotation_gap_deg apart."""
     ranked = _proposals_at(scores, li, cache, locations, K, W)
-    return distinct_rotations(
-        ranked, config.per_peak, config.min_rotation_gap_deg, config.flips_alike
-    )
+    return distinct_rotations(ranked, config.per_peak, config.min_rotation_gap_deg)
 
 
 def propose(

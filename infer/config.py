@@ -182,12 +182,6 @@ class CoarseConfig:
     min_rotation_gap_deg: float = _f(
         45.0, "rotations at one peak closer than this (degrees) count as one"
     )
-    flips_alike: bool = _f(
-        False,
-        "a rotation near the front/back flip of one already taken at a peak counts as the "
-        "same (the estimate section's flip check tries that flip), so the peak's next "
-        "proposal is another view",
-    )
 
     def __post_init__(self) -> None:
         _check_types(self, "coarse")

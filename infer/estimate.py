@@ -28,10 +28,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from infer.coarse import HALF_TURN_Z, GridScorer, Proposal, propose
+from infer.coarse import GridScorer, Proposal, propose
 from infer.config import ConfidenceRule, GridConfig, InferConfig, RefineConfig
 from infer.grid import PoseCache, build_cache, fov_bucket
 from infer.refine import ImageScores, object_scores, refine
+from posecore.conventions import HALF_TURN_Z
 from posecore.cuboid import CuboidMesh
 from posecore.diff import transform_points
 
@@ -260,7 +261,7 @@ def _check_flips(
     if not check:
         return found
     pose0 = check[0].pose
-    half_turn = torch.as_tensor(HALF_TURN_Z, dtype=pose0.dtype, device=pose0.device)
+    half_turn = torch.tensor(HALF_TURN_Z, dtype=pose0.dtype, device=pose0.device)
     flips = []
     for i, h in enumerate(check):
         pose = h.pose.detach().clone()

@@ -39,6 +39,12 @@ import numpy as np
 #: Metres per BOP length unit (BOP files store millimetres).
 METRES_PER_BOP_UNIT = 1e-3
 
+#: A half turn about the object frame's up (z) axis: front and back swap (x, y -> -x, -y), i.e.
+#: PASCAL3D+ azimuth + pi. obj_from_obj, so cam_from_obj[:3, :3] @ HALF_TURN_Z is the flipped
+#: pose. The "z2" symmetry group's second element, and the estimator's flip check.
+HALF_TURN_Z = np.diag([-1.0, -1.0, 1.0])
+HALF_TURN_Z.flags.writeable = False
+
 #: Rotation taking OpenCV camera axes to Blender camera axes (y and z flipped); its own inverse.
 _OPENCV_TO_BLENDER_AXES = np.diag([1.0, -1.0, -1.0])
 

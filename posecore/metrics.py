@@ -40,6 +40,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from posecore.checks import as_array
+from posecore.conventions import HALF_TURN_Z
 
 #: How far a predicted rotation may be from one (predictions are written as floats, possibly
 #: rounded or in float32): the largest entry of |R^T R - I| and |det R - 1| must not exceed it.
@@ -51,7 +52,7 @@ SYMMETRIES = ("none", "z2", "zinf")
 #: The rotations (S, 3, 3) of the discrete symmetry groups about the object's z axis.
 _GROUPS = {
     "none": np.eye(3)[None],
-    "z2": np.stack([np.eye(3), np.diag([-1.0, -1.0, 1.0])]),
+    "z2": np.stack([np.eye(3), HALF_TURN_Z]),
 }
 
 

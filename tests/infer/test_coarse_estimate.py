@@ -12,6 +12,7 @@ from infer.config import CoarseConfig, EstimateConfig, GridConfig, InferConfig, 
 from infer.estimate import CategoryModel, Trace, compete, estimate
 from infer.grid import build_cache
 from posecore import metrics, pascal3d
+from posecore.conventions import HALF_TURN_Z
 from posecore.cuboid import make_cuboid
 from posecore.diff import transform_points, vertex_visibility
 from posecore.pascal3d import Viewpoint
@@ -207,26 +208,6 @@ def test_box_initialisation_gives_per_peak_distinct_rotations(mesh, vfeat):
     assert props[0].location == (25.0, 20.0)
 
 
-def test_distinct_rotations_can_count_a_flip_as_the_same_rotation():
-    """Known values: ranked proposals R, its front/back flip, R turned 90 deg about the
-    vertical axis. Two distinct rotations 45 deg apart are R and the flip; with flips_alike
-    the flip is R's own, so the second is the 90-degree view."""
-    from infer.coarse import HALF_TURN_Z, Proposal, distinct_rotations
-
-    gt = pascal3d.to_cam_from_obj(Viewpoint(1.0, 0.2, 0.0, 26.0, 25.0, 20.0, 375.0), K)
-    quarter = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-
-    def prop(turn, score):
-        pose = gt.copy()
-        pose[:3, :3] = gt[:3, :3] @ turn
-        return Proposal(pose, score, 0, 0, (25.0, 20.0))
-
-    ranked = [prop(np.eye(3), 3.0), prop(HALF_TURN_Z, 2.0), prop(quarter, 1.0)]
-    assert [p.score for p in distinct_rotations(ranked, 2, 45.0)] == [3.0, 2.0]
-    assert [p.score for p in distinct_rotations(ranked, 2, 45.0, flips_alike=True)] == [3.0, 1.0]
-    assert len(distinct_rotations(ranked, 3, 45.0, flips_alike=True)) == 2
-
-
 @pytest.mark.slow
 def test_closed_loop_two_overlapping_objects(mesh, vfeat):
     vps = [Viewpoint(0.9, 0.2, 0.0, 24.0, 20.0, 20.0, 375.0),
@@ -412,7 +393,7 @@ def _flip_run(mesh, vfeat, start: np.ndarray, flip_steps: int):
 def _flipped(pose: np.ndarray) -> np.ndarray:
     """pose turned half about the object's vertical axis (azimuth + pi)."""
     out = pose.copy()
-    out[:3, :3] = out[:3, :3] @ np.diag([-1.0, -1.0, 1.0])
+    out[:3, :3] = out[:3, :3] @ HALF_TURN_Z
     return out
 
 

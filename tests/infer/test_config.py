@@ -37,7 +37,6 @@ KEYS = {
     "coarse.min_peaks": int,
     "coarse.per_peak": int,
     "coarse.min_rotation_gap_deg": float,
-    "coarse.flips_alike": bool,
     "refine.steps": int,
     "refine.lr": float,
     "refine.betas": tuple[float, float],

@@ -137,3 +137,18 @@ def test_viewpoint_validation():
         Viewpoint.from_dict({"azimuth": 0.0})
     vp = Viewpoint(0.1, 0.2, 0.3, 4.0, 5.0, 6.0, 700.0)
     assert Viewpoint.from_dict(vp.to_dict()) == vp
+
+
+def test_the_half_turn_about_z_is_azimuth_plus_pi(rng):
+    """conventions.HALF_TURN_Z (the flip check's and the z2 group's) applied on the object side
+    is the PASCAL3D+ viewpoint with azimuth + pi: the same camera sees the object's back."""
+    from posecore.conventions import HALF_TURN_Z
+
+    for _ in range(5):
+        a, e, th = rng.uniform(0, 2 * math.pi), rng.uniform(-1.2, 1.2), rng.uniform(-0.5, 0.5)
+        R = pascal3d.rotation_from_angles(a, e, th)
+        turned = pascal3d.rotation_from_angles(a + math.pi, e, th)
+        np.testing.assert_allclose(R @ HALF_TURN_Z, turned, atol=1e-12)
+    front = np.array([0.0, -1.0, 0.0])  # the object's front, -y (posecore.conventions)
+    np.testing.assert_allclose(HALF_TURN_Z @ front, -front)
+    np.testing.assert_allclose(HALF_TURN_Z @ [0.0, 0.0, 1.0], [0.0, 0.0, 1.0])  # up stays up
