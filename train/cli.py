@@ -254,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.code or 0)
     # Imported here, after passive_openmp (they import torch); before any `except` names them.
     from train.checkpoint import CheckpointError
-    from train.data import DataError, build_index
+    from train.index import DataError, build_index
 
     try:
         cfg = resolve_config(args)

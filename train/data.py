@@ -32,15 +32,15 @@ vertex labels and background pixels are the same), and with all of them off (the
 samples are exactly those of before they existed.
 A sample that cannot be read (missing or corrupt file) is skipped with a warning and replaced
 by another drawn from the same seed; so is one with too few visible vertices (no warning).
+
+The index of usable objects and the step sampler are in `train.index`, the pixel-value ops
+in `train.photometric`.
 """
 
 from __future__ import annotations
 
 import math
 import warnings
-import zlib
-from collections.abc import Iterator
-from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -48,7 +48,7 @@ from typing import Any
 import cv2
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset, Sampler
+from torch.utils.data import DataLoader, Dataset
 
 from posecore import imageops, records
 from posecore.diff import Fragments, rasterize, transform_points, vertex_visibility
@@ -56,372 +56,18 @@ from posecore.imageops import LabelledImage
 from posecore.textures import TextureSource, procedural_texture
 from train.backbones import FEATURE_STRIDE
 from train.config import AugmentConfig, DataConfig
+from train.index import DataError, ObjectRef, SampleKey, TrainIndex, category_of
+from train.photometric import color_jitter, photometric
 
-__all__ = [
-    "DataError",
-    "ObjectRef",
-    "SampleKey",
-    "SourceIndex",
-    "StepSampler",
-    "TrainIndex",
-    "ObjectSampleDataset",
-    "build_index",
-    "collate",
-    "add_noise",
-    "blur",
-    "color_jitter",
-    "grayscale",
-    "jpeg_roundtrip",
-    "make_loader",
-    "make_texture_source",
-    "photometric",
-    "validation_keys",
-]
+__all__ = ["ObjectSampleDataset", "collate", "make_loader", "make_texture_source"]
 
 
 #: object_size never rescales a sample by more than this factor either way
 OBJECT_SIZE_LIMIT = 4.0
 
 
-class DataError(ValueError):
-    """The training data cannot be used (no dataset, no labelled object, ...)."""
-
-
 class SampleError(Exception):
     """One sample cannot be made (unreadable file, malformed label): it is skipped."""
-
-
-@dataclass(frozen=True)
-class ObjectRef:
-    """One labelled object: scene folder, image id, index in scene_gt (gt_id), category."""
-
-    scene: str
-    im_id: int
-    gt_id: int
-    category: str
-
-
-@dataclass
-class SourceIndex:
-    """One dataset folder's usable objects.
-
-    Attributes:
-        scale: factor from this dataset's length unit to the category cuboid's (the first
-            dataset that defines the category); poses' translations are multiplied by it.
-    """
-
-    name: str
-    path: Path
-    weight: float
-    info: records.DatasetInfo
-    train: list[ObjectRef] = field(default_factory=list)
-    val: list[ObjectRef] = field(default_factory=list)
-    scale: dict[str, float] = field(default_factory=dict)
-
-
-@dataclass
-class TrainIndex:
-    """All sources and the cuboid (lower (3,), upper (3,)) of every trained category."""
-
-    sources: list[SourceIndex]
-    cuboids: dict[str, tuple[list[float], list[float]]]
-    length_unit: str
-
-    @property
-    def categories(self) -> list[str]:
-        return sorted(self.cuboids)
-
-
-@dataclass(frozen=True)
-class SampleKey:
-    """What a DataLoader asks the dataset for: object `index` of source `source` (of the
-    dataset's part, train or val), made with generator seed `seed`."""
-
-    source: int
-    index: int
-    seed: int
-
-
-# --------------------------------------------------------------------------- index
-
-
-def _category_of(obj: records.ObjectRecord, info: records.DatasetInfo) -> str:
-    if obj.c2f is not None and obj.c2f.category:
-        return obj.c2f.category
-    return info.category_of(obj.obj_id)
-
-
-def _held_out(seed: int, scene: str, im_id: int, share: float) -> bool:
-    """Deterministic per-image hold-out draw (an image is wholly train or wholly val)."""
-    h = zlib.crc32(f"{seed}:{scene}:{im_id}".encode())
-    return h / 2**32 < share
-
-
-def _scan_split(
-    src: SourceIndex, split: str, wanted: set[str] | None, roles: list[str]
-) -> list[ObjectRef]:
-    refs: list[ObjectRef] = []
-    try:
-        scenes = records.list_scenes(src.path, split)
-    except records.RecordError:
-        return refs
-    for scene in scenes:
-        try:
-            frames = records.read_scene_labels(scene)
-        except records.RecordError as exc:
-            warnings.warn(f"skipping scene {scene}: {exc}", stacklevel=3)
-            continue
-        for fr in frames:
-            for gt_id, obj in enumerate(fr.objects):
-                if obj.cam_from_obj is None or obj.cam_from_obj[2, 3] <= 0:
-                    continue
-                role = obj.c2f.role if obj.c2f is not None else "target"
-                if role not in roles:
-                    continue
-                try:
-                    cat = _category_of(obj, src.info)
-                except records.RecordError as exc:
-                    warnings.warn(f"skipping {scene} im {fr.im_id} gt {gt_id}: {exc}", stacklevel=3)
-                    continue
-                if cat not in src.info.categories:
-                    warnings.warn(
-                        f"skipping {scene} im {fr.im_id} gt {gt_id}: category {cat!r} is not "
-                        f"in {src.path / 'dataset.json'}",
-                        stacklevel=3,
-                    )
-                    continue
-                if wanted is not None and cat not in wanted:
-                    continue
-                if obj.info is not None and obj.info.px_count_visib == 0:
-                    continue
-                refs.append(ObjectRef(str(scene), fr.im_id, gt_id, cat))
-    return refs
-
-
-def build_index(cfg: DataConfig, seed: int = 0) -> TrainIndex:
-    """Scan every source's train (and val) split for usable objects.
-
-    Raises DataError: no source; a source without dataset.json; a requested category with
-    no labelled object in any source; no usable object at all.
-    """
-    if not cfg.sources:
-        raise DataError("data.sources: no dataset given (use --data DIR)")
-    sources: list[SourceIndex] = []
-    for s in cfg.sources:
-        path = Path(s.path)
-        if not (path / "dataset.json").is_file():
-            raise DataError(f"--data {path}: no dataset.json (not a dataset folder)")
-        try:
-            info = records.read_dataset_info(path)
-        except records.RecordError as exc:
-            raise DataError(f"--data {path}: {exc}") from None
-        sources.append(SourceIndex(s.name or path.name, path, s.weight, info))
-    wanted = set(cfg.categories) if cfg.categories else None
-    if wanted:
-        for c in sorted(wanted):
-            if not any(c in src.info.categories for src in sources):
-                raise DataError(
-                    f"data.categories: {c!r} is not a category of any dataset "
-                    f"({', '.join(str(s.path) for s in sources)})"
-                )
-    any_val_split = False
-    for src in sources:
-        src.train = _scan_split(src, cfg.split, wanted, cfg.roles)
-        val = _scan_split(src, cfg.val_split, wanted, cfg.roles) if cfg.val_split else []
-        if val:
-            any_val_split = True
-        src.val = val
-    if not any_val_split and cfg.val_holdout > 0:
-        for src in sources:
-            keep = [r for r in src.train if not _held_out(seed, r.scene, r.im_id, cfg.val_holdout)]
-            src.val = [r for r in src.train if _held_out(seed, r.scene, r.im_id, cfg.val_holdout)]
-            # A tiny dataset keeps at least one training object.
-            src.train = keep if keep else src.train
-    found: dict[str, int] = {}
-    for src in sources:
-        for r in src.train:
-            found[r.category] = found.get(r.category, 0) + 1
-    where = ", ".join(f"{s.path}/{cfg.split}" for s in sources)
-    if wanted:
-        missing = sorted(c for c in wanted if c not in found)
-        if missing:
-            raise DataError(
-                f"data.categories: no labelled object of {missing} (role in {cfg.roles}) in {where}"
-            )
-    if not found:
-        raise DataError(f"no labelled object (role in {cfg.roles}) to train on in {where}")
-    # Canonical cuboid per category: the first source (in --data order) that has objects of it.
-    cuboids: dict[str, tuple[list[float], list[float]]] = {}
-    unit = ""
-    for src in sources:
-        cats = {r.category for r in src.train}
-        for cat in sorted(cats):
-            ci = src.info.categories[cat]
-            if cat not in cuboids:
-                cuboids[cat] = (list(ci.cuboid_lower), list(ci.cuboid_upper))
-                unit = unit or src.info.length_unit
-                src.scale[cat] = 1.0
-                continue
-            ref = np.subtract(cuboids[cat][1], cuboids[cat][0])
-            ext = np.subtract(ci.cuboid_upper, ci.cuboid_lower)
-            ratio = ref / ext
-            scale = float(np.exp(np.log(ratio).mean()))
-            if np.abs(ratio / scale - 1).max() > 0.05:
-                warnings.warn(
-                    f"{src.path}: the {cat!r} cuboid {ext.round(3).tolist()} is not a uniform "
-                    f"scaling of the first dataset's {ref.round(3).tolist()}; using scale "
-                    f"{scale:.4g}",
-                    stacklevel=2,
-                )
-            src.scale[cat] = scale
-    # Sources with no object of any trained category get no samples.
-    sources = [s for s in sources if s.train]
-    return TrainIndex(sources, cuboids, unit)
-
-
-# --------------------------------------------------------------------------- sampling
-
-
-class StepSampler(Sampler[list[SampleKey]]):
-    """Batches of SampleKeys for optimiser steps [start_step, end_step), `accumulate` batches
-    per step, this rank's share. Each batch is drawn from its own generator seeded with
-    (seed, step, micro-batch, rank): the order does not depend on where a run was resumed.
-
-    The source of each sample is drawn with the sources' weights; the object uniformly in it.
-    """
-
-    def __init__(
-        self,
-        index: TrainIndex,
-        batch_size: int,
-        accumulate: int,
-        start_step: int,
-        end_step: int,
-        seed: int,
-        rank: int = 0,
-    ) -> None:
-        self.sizes = np.array([len(s.train) for s in index.sources])
-        w = np.array([s.weight for s in index.sources], float)
-        self.p = w / w.sum()
-        self.batch_size, self.accumulate = int(batch_size), int(accumulate)
-        self.start_step, self.end_step = int(start_step), int(end_step)
-        self.seed, self.rank = int(seed), int(rank)
-
-    def __len__(self) -> int:
-        return max(0, self.end_step - self.start_step) * self.accumulate
-
-    def batch(self, step: int, micro: int) -> list[SampleKey]:
-        rng = np.random.default_rng([self.seed, 1, step, micro, self.rank])
-        src = rng.choice(len(self.p), size=self.batch_size, p=self.p)
-        keys = []
-        for s in src:
-            idx = int(rng.integers(0, self.sizes[s]))
-            keys.append(SampleKey(int(s), idx, int(rng.integers(0, 2**63 - 1))))
-        return keys
-
-    def __iter__(self) -> Iterator[list[SampleKey]]:
-        for step in range(self.start_step, self.end_step):
-            for micro in range(self.accumulate):
-                yield self.batch(step, micro)
-
-
-def validation_keys(index: TrainIndex, max_images: int, seed: int) -> list[SampleKey]:
-    """A fixed list of validation samples: up to max_images, spread over the sources in
-    proportion to their weights (keys into each source's `val` list)."""
-    pool = [(si, i) for si, s in enumerate(index.sources) for i in range(len(s.val))]
-    if not pool:
-        return []
-    rng = np.random.default_rng([seed, 2])
-    order = rng.permutation(len(pool))[:max_images]
-    return [SampleKey(pool[j][0], pool[j][1], int(seed)) for j in sorted(order)]
-
-
-# --------------------------------------------------------------------------- augmentation
-
-
-def color_jitter(
-    rgb: np.ndarray,
-    rng: np.random.Generator,
-    brightness: float,
-    contrast: float,
-    saturation: float,
-    hue: float,
-) -> np.ndarray:
-    """Random brightness, contrast, saturation (factors in [1 - x, 1 + x]) and hue shift (in
-    [-x, x] turns), in that order, on RGB uint8 (H, W, 3) -> RGB uint8 (H, W, 3)."""
-    img = rgb.astype(np.float32)
-    if brightness > 0:
-        img *= rng.uniform(1 - brightness, 1 + brightness)
-    if contrast > 0:
-        grey = (img @ np.array([0.299, 0.587, 0.114], np.float32)).mean()
-        img = grey + (img - grey) * rng.uniform(1 - contrast, 1 + contrast)
-    if saturation > 0:
-        grey = (img @ np.array([0.299, 0.587, 0.114], np.float32))[..., None]
-        img = grey + (img - grey) * rng.uniform(1 - saturation, 1 + saturation)
-    img = np.clip(img, 0, 255)
-    if hue > 0:
-        hsv = cv2.cvtColor(img.astype(np.uint8), cv2.COLOR_RGB2HSV_FULL)
-        shift = int(round(rng.uniform(-hue, hue) * 256))
-        hsv[..., 0] = ((hsv[..., 0].astype(np.int32) + shift) % 256).astype(np.uint8)
-        return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB_FULL)
-    return (img + 0.5).astype(np.uint8)
-
-
-# Photometric ops: RGB uint8 (H, W, 3) -> RGB uint8 (H, W, 3), same shape; they change pixel
-# values only, never the geometry, so K, poses, masks and vertex labels stay exact.
-
-
-def grayscale(rgb: np.ndarray) -> np.ndarray:
-    """Luma Y = 0.299 R + 0.587 G + 0.114 B (OpenCV's, rounded) in all three channels."""
-    y = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
-    return np.repeat(y[:, :, None], 3, axis=2)
-
-
-def blur(rgb: np.ndarray, sigma: float) -> np.ndarray:
-    """Gaussian blur of standard deviation `sigma` pixels (> 0; kernel about 6 sigma wide,
-    borders reflected), per channel."""
-    if not (math.isfinite(sigma) and sigma > 0):
-        raise ValueError(f"sigma: expected a number > 0, got {sigma!r}")
-    return cv2.GaussianBlur(np.ascontiguousarray(rgb), (0, 0), sigmaX=float(sigma))
-
-
-def add_noise(rgb: np.ndarray, rng: np.random.Generator, std: float) -> np.ndarray:
-    """Sensor noise: independent Gaussian noise of standard deviation `std` in 0-255 pixel
-    units per pixel and channel, rounded and clipped to [0, 255]."""
-    if not (math.isfinite(std) and std >= 0):
-        raise ValueError(f"std: expected a number >= 0, got {std!r}")
-    noise = rng.standard_normal(rgb.shape, dtype=np.float32) * np.float32(std)
-    return np.clip(rgb.astype(np.float32) + noise + 0.5, 0, 255).astype(np.uint8)
-
-
-def jpeg_roundtrip(rgb: np.ndarray, quality: int) -> np.ndarray:
-    """Encode as JPEG at `quality` (1-100, OpenCV's encoder, 4:2:0 chroma) and decode again:
-    blocking, ringing and chroma bleeding as in compressed photos. Deterministic."""
-    q = int(quality)
-    if q != quality or not 1 <= q <= 100:
-        raise ValueError(f"quality: expected an integer in [1, 100], got {quality!r}")
-    bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
-    ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, q])
-    if not ok:  # pragma: no cover - OpenCV encodes any uint8 image
-        raise RuntimeError("JPEG encoding failed")
-    return cv2.cvtColor(cv2.imdecode(buf, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
-
-
-def photometric(rgb: np.ndarray, rng: np.random.Generator, a: AugmentConfig) -> np.ndarray:
-    """The camera-like ops of `a` in the order light meets a sensor: grayscale (grayscale_p),
-    blur (blur_p, sigma uniform in blur_sigma), sensor noise (noise_p, std uniform in
-    noise_std), JPEG (jpeg_p, quality uniform in jpeg_quality). RGB uint8 (H, W, 3) in and
-    out. An op with probability 0 draws nothing from `rng` (defaults keep the stream)."""
-    if a.grayscale_p > 0 and rng.uniform() < a.grayscale_p:
-        rgb = grayscale(rgb)
-    if a.blur_p > 0 and rng.uniform() < a.blur_p:
-        rgb = blur(rgb, float(rng.uniform(a.blur_sigma[0], a.blur_sigma[1])))
-    if a.noise_p > 0 and rng.uniform() < a.noise_p:
-        rgb = add_noise(rgb, rng, float(rng.uniform(a.noise_std[0], a.noise_std[1])))
-    if a.jpeg_p > 0 and rng.uniform() < a.jpeg_p:
-        lo, hi = a.jpeg_quality
-        rgb = jpeg_roundtrip(rgb, int(rng.integers(int(lo), int(hi) + 1)))
-    return rgb
 
 
 # --------------------------------------------------------------------------- dataset
@@ -832,7 +478,7 @@ def _split_foreground(img: LabelledImage) -> tuple[LabelledImage, np.ndarray | N
 
 def _safe_category(obj: records.ObjectRecord, info: records.DatasetInfo) -> str | None:
     try:
-        return _category_of(obj, info)
+        return category_of(obj, info)
     except records.RecordError:
         return None
 

@@ -33,15 +33,8 @@ from train import distributed
 from train.backbones import FEATURE_STRIDE, build_feature_net, sample_at_pixels
 from train.checkpoint import read_checkpoint, remove_stale_temporaries, save_checkpoint
 from train.config import ConfigError, TrainConfig, to_dict
-from train.data import (
-    ObjectSampleDataset,
-    SampleKey,
-    StepSampler,
-    TrainIndex,
-    build_index,
-    make_loader,
-    validation_keys,
-)
+from train.data import ObjectSampleDataset, make_loader
+from train.index import SampleKey, StepSampler, TrainIndex, build_index, validation_keys
 from train.loss import batch_contrastive_loss
 from train.memory import MeshStats, NeuralMeshBank, neighbour_mask
 from train.validation import correspondence_accuracy

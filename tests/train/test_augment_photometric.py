@@ -1,6 +1,6 @@
-"""Photometric, erasing and background augmentation (train.data, posecore.imageops): seeded,
-deterministic, and exact for the labels: pixels change, K, poses, masks and vertex labels do
-not (erasing removes exactly its pixels from the visible mask)."""
+"""Photometric, erasing and background augmentation (train.data, train.photometric,
+posecore.imageops): seeded, deterministic, and exact for the labels: pixels change, K, poses,
+masks and vertex labels do not (erasing removes exactly its pixels from the visible mask)."""
 
 from __future__ import annotations
 
@@ -21,18 +21,10 @@ from train.config import (
     set_field,
     to_dict,
 )
-from train.data import (
-    ObjectSampleDataset,
-    SampleKey,
-    add_noise,
-    blur,
-    build_index,
-    color_jitter,
-    grayscale,
-    jpeg_roundtrip,
-    photometric,
-)
+from train.data import ObjectSampleDataset
+from train.index import SampleKey, build_index
 from train.memory import NeuralMeshBank
+from train.photometric import add_noise, blur, color_jitter, grayscale, jpeg_roundtrip, photometric
 
 ALL_ON = {
     "grayscale_p": 1.0,

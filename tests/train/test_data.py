@@ -1,4 +1,5 @@
-"""train.data: index, samples (labels, augmentation), sampler determinism, bad input."""
+"""train.index and train.data: index, samples (labels, augmentation), sampler determinism,
+bad input."""
 
 from __future__ import annotations
 
@@ -14,16 +15,10 @@ from posecore.cuboid import mirror_vertex_map
 from posecore.diff import transform_points, vertex_visibility
 from testing.toydata import write_toy_dataset
 from train.config import DataConfig, DataSource
-from train.data import (
-    DataError,
-    ObjectSampleDataset,
-    SampleKey,
-    StepSampler,
-    build_index,
-    collate,
-    color_jitter,
-)
+from train.data import ObjectSampleDataset, collate
+from train.index import DataError, SampleKey, StepSampler, build_index
 from train.memory import NeuralMeshBank
+from train.photometric import color_jitter
 
 
 def _dataset(cfg, train_mode=True, part="train"):
