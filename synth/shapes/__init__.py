@@ -18,11 +18,12 @@ thousand faces) because scenes are rendered on the CPU. Faces are counter-clockw
 outside: every piece is a closed trimesh primitive or a convex hull, placed by rigid motions
 and positive scalings only (so none is mirrored).
 
-Modules: `builder` (the assembler, `make_instance`, `VARIANTS` and the category registry),
-`primitives` (mesh primitives), `parts` (pieces several families share), `palette` and
-`draws` (colours and seeded random draws), and one module per family: `aeroplane`, `bicycle`,
-`boat`, `bottle`, `bus`, `car`, `diningtable`, `motorbike`, `railway_train` (the category
-"train"), `seating` (chair and sofa) and `tvmonitor`.
+Modules: `builder` (`make_instance` and the category registry: it imports the family
+modules, none imports it), `assembly` (the assembler `_Builder`, the seeded stream and
+`VARIANTS`), `primitives` (mesh primitives), `parts` (pieces several families share),
+`palette` and `draws` (colours and seeded random draws), and one module per family:
+`aeroplane`, `bicycle`, `boat`, `bottle`, `bus`, `car`, `diningtable`, `motorbike`,
+`railway_train` (the category "train"), `seating` (chair and sofa) and `tvmonitor`.
 
 bpy-free: numpy, scipy (convex hulls) and trimesh only.
 """

@@ -13,7 +13,7 @@ import math
 import numpy as np
 import trimesh
 
-from synth.shapes.builder import _Builder
+from synth.shapes.assembly import _Builder
 from synth.shapes.draws import _chance, _color, _pick, _u
 from synth.shapes.palette import _DARK_METAL, _GLASS, _METAL, _RUBBER
 from synth.shapes.primitives import (

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from synth.shapes.builder import _Builder
+from synth.shapes.assembly import _Builder
 from synth.shapes.draws import _chance, _color, _u
 from synth.shapes.primitives import _X, _Y, _box, _cyl, _hull, _revolve_z, _ring
 

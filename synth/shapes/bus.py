@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from synth.shapes.builder import _Builder
+from synth.shapes.assembly import _Builder
 from synth.shapes.draws import _chance, _color, _u
 from synth.shapes.palette import _BLACK, _BUS_PAINT, _GLASS, _HEADLIGHT, _METAL, _RUBBER, _TAILLIGHT
 from synth.shapes.parts import _wheel_pair

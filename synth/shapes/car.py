@@ -11,13 +11,10 @@ The length runs along y (nose at -y); the tyres touch the lowest plane.
 
 from __future__ import annotations
 
-import numbers
-import zlib
-
 import numpy as np
 
 from synth.objects import Instance
-from synth.shapes.builder import VARIANTS, _Builder, make_instance
+from synth.shapes.assembly import VARIANTS, _assemble, _Builder, _check_seed
 from synth.shapes.draws import _chance, _color, _pick, _u
 from synth.shapes.palette import (
     _BLACK,
@@ -80,19 +77,12 @@ CAR_VARIANTS: tuple[str, ...] = tuple(VARIANTS["car"]) + ("van", "sports")
 
 def make_car(seed: int, variant: str) -> Instance:
     """A car instance of any of CAR_VARIANTS, deterministic for (seed, variant): for the five
-    of VARIANTS["car"] exactly `make_instance("car", seed, variant)` (the same stream: the
+    of VARIANTS["car"] exactly `make_instance("car", seed, variant)` (the same `_assemble`: the
     drawn variant is consumed and replaced by the requested one)."""
-    if variant in VARIANTS["car"]:
-        return make_instance("car", seed, variant)
     if variant not in CAR_VARIANTS:
         raise ValueError(f"variant: expected one of {CAR_VARIANTS}, got {variant!r}")
-    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
-        raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
-    rng = np.random.default_rng([int(seed), zlib.crc32(b"car")])
-    _pick(rng, VARIANTS["car"])  # the stream stays aligned with make_instance's
-    b = _Builder()
-    _car(rng, b, variant)
-    return b.build("car", f"{variant}_{int(seed)}", variant)
+    _check_seed(seed)
+    return _assemble("car", seed, variant, _car)
 
 
 def _car(rng: np.random.Generator, b: _Builder, variant: str) -> None:

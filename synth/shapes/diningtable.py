@@ -12,7 +12,7 @@ import math
 import numpy as np
 import trimesh
 
-from synth.shapes.builder import _Builder
+from synth.shapes.assembly import _Builder
 from synth.shapes.draws import _chance, _color, _pick, _u
 from synth.shapes.palette import _METAL, _WOOD
 from synth.shapes.parts import _leg

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from synth.shapes.builder import _Builder
+from synth.shapes.assembly import _Builder
 from synth.shapes.draws import _chance, _color, _pick, _u
 from synth.shapes.palette import (
     _BLACK,

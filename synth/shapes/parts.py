@@ -13,7 +13,7 @@ import math
 import numpy as np
 import trimesh
 
-from synth.shapes.builder import _Builder
+from synth.shapes.assembly import _Builder
 from synth.shapes.primitives import _beam, _box_lohi, _cyl, _frustum, _hull
 
 
