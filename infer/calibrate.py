@@ -37,87 +37,27 @@ could not be written).
 from __future__ import annotations
 
 import argparse
-import math
 import sys
-from dataclasses import asdict, dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from infer.args import add_device_argument, check_device, iter_inputs
+
+# the file's model lives in infer.calibration (the predictor reads it there); re-exported here
+# because a calibration is this command's product
+from infer.calibration import FEATURES, SCHEMA, Calibration, default_path, features
 from posecore import records
 from posecore.cuboid import add_keypoints, diagonal
 
-FEATURES = ("evidence_cells", "mean_margin", "log_cells")
+__all__ = ["FEATURES", "SCHEMA", "Calibration", "default_path", "detection_labels", "features",
+           "fit", "main"]  # fmt: skip
+
 #: the L2 penalty's weight on the summed log loss (scikit-learn's default, C = 1)
 L2_PENALTY = 0.5
 #: fewer estimates of either label than this, and there is nothing to fit
 MIN_PER_LABEL = 5
-SCHEMA = "c2f-calibration/1"
-
-
-def features(extra: dict) -> np.ndarray:
-    """(3,) FEATURES of one estimate from its Estimate.extra (evidence_explained,
-    silhouette_cells)."""
-    cells = max(float(extra["silhouette_cells"]), 1.0)
-    ev = float(extra["evidence_explained"])
-    return np.array([ev / 100.0, ev / cells, math.log(cells)])
-
-
-@dataclass
-class Calibration:
-    """A fitted logistic model: probability = sigmoid(w . (x - mean) / std + b)."""
-
-    mean: list[float]
-    std: list[float]
-    weights: list[float]
-    intercept: float
-    fitted_on: dict
-    features: tuple[str, ...] = FEATURES
-    schema: str = SCHEMA
-
-    def probability(self, extra: dict) -> float:
-        """The probability that the estimate with this Estimate.extra is a real object."""
-        z = (features(extra) - np.asarray(self.mean)) / np.asarray(self.std)
-        logit = float(z @ np.asarray(self.weights)) + self.intercept
-        return float(1.0 / (1.0 + math.exp(-logit)))
-
-    def to_json(self) -> dict:
-        d = asdict(self)
-        d["features"] = list(self.features)
-        return d
-
-    @staticmethod
-    def read(path: str | Path) -> Calibration:
-        """A calibration file; RecordError naming the file and the field at fault."""
-        data = records.read_json(path)
-        where = str(path)
-        if not isinstance(data, dict) or data.get("schema") != SCHEMA:
-            got = data.get("schema") if isinstance(data, dict) else type(data).__name__
-            raise records.RecordError(f"{where}.schema: expected {SCHEMA!r}, got {got!r}")
-        if tuple(data.get("features", ())) != FEATURES:
-            raise records.RecordError(
-                f"{where}.features: expected {list(FEATURES)}, got {data.get('features')!r}"
-            )
-        for key in ("mean", "std", "weights"):
-            v = data.get(key)
-            ok = isinstance(v, list) and len(v) == len(FEATURES)
-            ok = ok and all(isinstance(x, int | float) and math.isfinite(x) for x in v)
-            if not ok or (key == "std" and min(v) <= 0):
-                raise records.RecordError(
-                    f"{where}.{key}: expected {len(FEATURES)} finite numbers"
-                    f"{' > 0' if key == 'std' else ''}, got {v!r}"
-                )
-        b = data.get("intercept")
-        if not isinstance(b, int | float) or not math.isfinite(b):
-            raise records.RecordError(f"{where}.intercept: expected a finite number, got {b!r}")
-        return Calibration(data["mean"], data["std"], data["weights"], float(b),
-                           data.get("fitted_on", {}))  # fmt: skip
-
-
-def default_path(checkpoint: str | Path) -> Path:
-    """Where `c2f calibrate` writes, and `c2f infer` looks for, a checkpoint's calibration."""
-    p = Path(checkpoint)
-    return p.with_name(p.stem + ".calibration.json")
 
 
 def fit(X: np.ndarray, y: np.ndarray, fitted_on: dict | None = None) -> Calibration:
@@ -183,8 +123,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", help="calibration JSON (default: beside the checkpoint)")
     ap.add_argument("--max-images", type=int, help="use at most N images")
     ap.add_argument("--quiet", action="store_true")
-    from infer.cli import add_device_argument, check_device, iter_inputs
-
     add_device_argument(ap)
     args = ap.parse_args(argv)
     try:

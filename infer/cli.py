@@ -32,42 +32,13 @@ from dataclasses import replace
 from pathlib import Path
 
 from infer import predictions as preds
+from infer.args import add_device_argument, check_device, iter_inputs
 from infer.config import InferConfig, load_infer_config
 from infer.estimate import NULL_TRACE, Trace
 from infer.intrinsics import DEFAULT_FOV_DEG, check_fov, parse_K, photo_intrinsics
 from infer.paths import check_output_dir, check_output_file
 from posecore import pascal3d, records
 from posecore.records import RecordError
-
-IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
-
-
-def add_device_argument(ap: argparse.ArgumentParser) -> None:
-    """--device of c2f infer and c2f calibrate (checked by check_device)."""
-    ap.add_argument(
-        "--device",
-        default="cpu",
-        help="cpu | cuda | cuda:N: where the network and the whole estimator run (coarse "
-        "grid, refinement, pixel competition); the same code on either",
-    )
-
-
-def check_device(text: str) -> None:
-    """ValueError naming --device unless it is cpu, cuda or cuda:N."""
-    import torch
-
-    try:
-        dev = torch.device(text)
-    except (RuntimeError, ValueError):
-        raise ValueError(f"--device: expected cpu, cuda or cuda:N, got {text!r}") from None
-    if dev.type not in ("cpu", "cuda"):
-        raise ValueError(f"--device: expected cpu, cuda or cuda:N, got {text!r}")
-    if dev.type == "cuda":
-        if not torch.cuda.is_available():
-            raise ValueError(f"--device: {text} requested, but CUDA is not available here")
-        if dev.index is not None and dev.index >= torch.cuda.device_count():
-            n = torch.cuda.device_count()
-            raise ValueError(f"--device: {text} requested, but this machine has {n} GPU(s)")
 
 
 def _read_boxes(path: str) -> dict[str, dict[str, list[list[float]]]]:
@@ -89,37 +60,6 @@ def _read_boxes(path: str) -> dict[str, dict[str, list[list[float]]]]:
                 if not ok:
                     raise ValueError(f"{where}[{i}]: expected [x, y, w, h], w, h > 0, got {b!r}")
     return data
-
-
-def iter_inputs(path: Path, split: str | None):
-    """Yield (key, image path, K or None (plain images: --K after decoding), split, scene_id,
-    im_id, frame or None) for a dataset folder, an image folder or one image."""
-    if (path / "dataset.json").is_file():
-        splits = (
-            [split]
-            if split
-            else sorted(
-                p.name
-                for p in path.iterdir()
-                if p.is_dir() and not p.name.startswith((".", "models"))
-            )
-        )
-        for sp in splits:
-            for scene in records.list_scenes(path, sp):
-                for frame in records.read_scene_labels(scene):
-                    img = records.find_rgb(scene, frame.im_id)
-                    key = f"{sp}/{int(scene.name)}/{frame.im_id}"
-                    yield key, img, frame.camera.K, sp, int(scene.name), frame.im_id, frame
-    elif path.is_dir():
-        files = sorted(p for p in path.rglob("*") if p.suffix.lower() in IMAGE_EXTS)
-        if not files:
-            raise ValueError(f"--input: no images ({', '.join(IMAGE_EXTS)}) in {path}")
-        for i, f in enumerate(files):
-            yield f.name, f, None, "", 0, i, None
-    elif path.is_file():
-        yield path.name, path, None, "", 0, 0, None
-    else:
-        raise ValueError(f"--input: not found: {path}")
 
 
 def _gt_boxes(frame, info) -> dict[str, list[list[float]]]:

@@ -19,9 +19,10 @@ estimates come back as numpy. `autocast: bf16` runs the network's forward pass i
 autocast (the feature map is float32 either way). `prepare_many` runs the network on batches
 of images that share a canvas (then `predict_prepared` per image).
 
-Calibration (infer.calibrate): with a calibration file (config `calibration`; by default the
-checkpoint's `<stem>.calibration.json` when `c2f calibrate` wrote one), every estimate gets
-extra["probability"], and those under `estimate.min_probability` (default 0) are dropped.
+Calibration (infer.calibration, fitted by infer.calibrate): with a calibration file (config
+`calibration`; by default the checkpoint's `<stem>.calibration.json` when `c2f calibrate` wrote
+one), every estimate gets extra["probability"], and those under `estimate.min_probability`
+(default 0) are dropped.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from infer.calibration import load_calibration
 from infer.coarse import propose_at
 from infer.config import InferConfig
 from infer.estimate import NULL_TRACE, CategoryModel, Estimate, NullTrace, Trace, estimate
@@ -87,7 +89,9 @@ class Predictor:
                 )
             )  # fmt: skip
         self._host_models: list[CategoryModel] | None = None
-        self.calibration, self.calibration_path = _load_calibration(checkpoint, self.config)
+        self.calibration, self.calibration_path = load_calibration(
+            checkpoint, self.config.calibration
+        )
 
     @property
     def categories(self) -> list[str]:
@@ -235,21 +239,3 @@ class Predictor:
             "estimate": time.perf_counter() - t0,
             "prepared": prep,
         }
-
-
-def _load_calibration(checkpoint: str | Path, config: InferConfig):
-    """(Calibration or None, its path or None) for config.calibration: '' = the file beside
-    the checkpoint when present; a path must exist (ValueError naming `calibration`)."""
-    from infer.calibrate import Calibration, default_path
-
-    if config.calibration is None:
-        return None, None
-    if config.calibration == "":
-        path = default_path(checkpoint)
-        if not path.is_file():
-            return None, None
-    else:
-        path = Path(config.calibration)
-        if not path.is_file():
-            raise ValueError(f"calibration: {path} not found (c2f calibrate writes one)")
-    return Calibration.read(path), path

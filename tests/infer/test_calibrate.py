@@ -138,18 +138,17 @@ def test_the_predictor_adds_probabilities_and_drops_the_unlikely(setup, tmp_path
     assert _predict_synthetic(setup, calib, 0.8) == []
 
 
-def test_a_calibration_beside_the_checkpoint_is_found(setup, tmp_path):
-    from infer.config import InferConfig
-    from infer.predictor import _load_calibration
+def test_a_calibration_beside_the_checkpoint_is_found(tmp_path):
+    from infer.calibration import load_calibration
 
     ckpt = tmp_path / "last.pt"
-    assert _load_calibration(ckpt, InferConfig()) == (None, None)
+    assert load_calibration(ckpt, "") == (None, None)
     calibrate.default_path(ckpt).write_text(open(_calibration_file(tmp_path, 0.0)).read())
-    calib, path = _load_calibration(ckpt, InferConfig())
+    calib, path = load_calibration(ckpt, "")
     assert path == calibrate.default_path(ckpt) and calib.intercept == 0.0
-    assert _load_calibration(ckpt, InferConfig(calibration=None)) == (None, None)
+    assert load_calibration(ckpt, None) == (None, None)
     with pytest.raises(ValueError, match="calibration: .*nope.json not found"):
-        _load_calibration(ckpt, InferConfig(calibration=str(tmp_path / "nope.json")))
+        load_calibration(ckpt, str(tmp_path / "nope.json"))
 
 
 def test_predictions_keep_the_probability():
