@@ -379,19 +379,75 @@ def ladder_curve(
             entry[f"ci95_{k}"] = None if ci is None else [float(ci[0][i]), float(ci[1][i])]
         pairs.append(entry)
     complete = {t: a for t, a in acc.items() if ladder_levels[t[:2]] <= set(a)}
-    levels = {}
+    levels, ratios = {}, {}
     for lv in sorted({lv for t in complete for lv in ladder_levels[t[:2]]}):
-        rows = [(t[:2], a[lv]) for t, a in complete.items() if lv in ladder_levels[t[:2]]]
-        mean_acc = np.mean([r for _, r in rows], axis=0)
-        levels[str(lv)] = {"n": len(rows), "n_ladders": len({lad for lad, _ in rows}),
-                           **{k: float(mean_acc[i]) for i, k in enumerate(names)}}  # fmt: skip
+        by_ladder = defaultdict(list)
+        for t, a in complete.items():
+            if lv in ladder_levels[t[:2]]:
+                by_ladder[t[:2]].append(a[lv])
+        mean_acc, ci = _cluster_bootstrap([np.stack(v) for v in by_ladder.values()])
+        levels[str(lv)] = {"n": sum(len(v) for v in by_ladder.values()),
+                           "n_ladders": len(by_ladder),
+                           **{k: float(mean_acc[i]) for i, k in enumerate(names)},
+                           **_intervals(names, ci)}  # fmt: skip
+        if lv == 0:
+            continue
+        # acc(L) / acc(L0) over the complete targets whose ladder requests both levels
+        both = defaultdict(list)
+        for t, a in complete.items():
+            if {0, lv} <= ladder_levels[t[:2]]:
+                both[t[:2]].append(np.concatenate([a[lv], a[0]]))
+        if both:
+            ratio, ci = _cluster_bootstrap_ratio([np.stack(v) for v in both.values()], len(names))
+            ratios[str(lv)] = {"n": sum(len(v) for v in both.values()),
+                               **{k: _finite(ratio[i]) for i, k in enumerate(names)},
+                               **_intervals(names, ci)}  # fmt: skip
     return {
         "interval": "95% percentile bootstrap over ladders",
         "resamples": BOOTSTRAP_RESAMPLES,
         "seed": BOOTSTRAP_SEED,
         "pairs": pairs,
         "levels": levels,
+        "ratios": ratios,
     }
+
+
+def _finite(x: float) -> float | None:
+    """x as a float, None where it is not finite (a ratio over a zero L0 accuracy)."""
+    return float(x) if math.isfinite(x) else None
+
+
+def _intervals(names: list[str], ci: tuple | None) -> dict:
+    """{ci95_NAME: [lo, hi] or None} of a bootstrap's (lo (K,), hi (K,))."""
+    return {
+        f"ci95_{k}": None if ci is None else [_finite(ci[0][i]), _finite(ci[1][i])]
+        for i, k in enumerate(names)
+    }
+
+
+def _cluster_bootstrap_ratio(clusters: list[np.ndarray], k: int) -> tuple[np.ndarray, tuple | None]:
+    """The ratio sum(numerators) / sum(denominators) over all rows of clusters [(n_i, 2K)]
+    (numerators in columns :K, denominators in K:), and its 95% percentile interval from
+    resamples of whole clusters, as _cluster_bootstrap (NaN where a denominator sums to 0;
+    resamples with a zero denominator are left out of the interval)."""
+    sums = np.stack([c.sum(axis=0) for c in clusters])  # (C, 2K)
+
+    def divide(tot: np.ndarray) -> np.ndarray:  # (..., 2K) -> (..., K), NaN over 0
+        den = tot[..., k:]
+        return np.where(den > 0, tot[..., :k] / np.where(den > 0, den, 1.0), np.nan)
+
+    ratio = divide(sums.sum(axis=0))
+    if len(clusters) < 2:
+        return ratio, None
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    idx = rng.integers(0, len(clusters), size=(BOOTSTRAP_RESAMPLES, len(clusters)))
+    boot = divide(sums[idx].sum(axis=1))  # (B, K)
+    lo, hi = np.full(k, np.nan), np.full(k, np.nan)
+    for i in range(k):
+        ok = boot[:, i][np.isfinite(boot[:, i])]
+        if len(ok):
+            lo[i], hi[i] = np.quantile(ok, [0.025, 0.975])
+    return ratio, (lo, hi)
 
 
 def _cluster_bootstrap(clusters: list[np.ndarray]) -> tuple[np.ndarray, tuple | None]:
@@ -447,19 +503,26 @@ def markdown_table(result: dict) -> str:
                   f"present at both; {lad['interval']}, {lad['resamples']} resamples):", "",
                   "| pair | n_pairs | ladders | " + " | ".join(f"drop {k} [95%]" for k in names)
                   + " |", "| --- " * (3 + len(names)) + "|"]  # fmt: skip
+
+        def cell(entry: dict, value_key: str, k: str) -> str:
+            ci = entry.get(f"ci95_{k}")
+            return f(entry[value_key]) + (f" [{f(ci[0])}, {f(ci[1])}]" if ci else "")
+
         for p in lad["pairs"]:
-            cells = []
-            for k in names:
-                ci = p[f"ci95_{k}"]
-                cells.append(f(p[f"drop_{k}"]) + (f" [{f(ci[0])}, {f(ci[1])}]" if ci else ""))
             lines.append(f"| L{p['from']} -> L{p['to']} | {p['n_pairs']} | {p['n_ladders']} | "
-                         + " | ".join(cells) + " |")  # fmt: skip
+                         + " | ".join(cell(p, f"drop_{k}", k) for k in names) + " |")  # fmt: skip
+        ratios = lad.get("ratios", {})
         lines += ["", "Paired accuracy per level (targets present at every level of their "
-                  "ladder):", "", "| level | n | ladders | " + " | ".join(names) + " |",
-                  "| --- " * (3 + len(names)) + "|"]  # fmt: skip
+                  "ladder) [95%], and its ratio to L0 [95%]:", "",
+                  "| level | n | ladders | " + " | ".join(names) + " | "
+                  + " | ".join(f"{k} / L0" for k in names) + " |",
+                  "| --- " * (3 + 2 * len(names)) + "|"]  # fmt: skip
         for lv, s in lad["levels"].items():
+            r = ratios.get(lv)
+            rcells = [cell(r, k, k) if r else "-" for k in names]
             lines.append(f"| L{lv} | {s['n']} | {s['n_ladders']} | "
-                         + " | ".join(f(s[k]) for k in names) + " |")  # fmt: skip
+                         + " | ".join(cell(s, k, k) for k in names) + " | "
+                         + " | ".join(rcells) + " |")  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

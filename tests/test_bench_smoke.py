@@ -174,6 +174,25 @@ def test_transfer_bench_smoke():
 
 
 @pytest.mark.slow
+@pytest.mark.bpy
+def test_occlusion_bench_smoke():
+    out = _run("occlusion.py")
+    level = {"n": int, "n_ladders": int, "acc_pi6": NUM, "acc_pi18": NUM}
+    drop = {"from": int, "to": int, "n_pairs": int, "n_ladders": int, "drop_acc_pi6": NUM}
+    _check(out, {"bench": str, "checkpoint": str, "preset": str, "seed": int, "ladders": int,
+                 "levels": {"0": level, "1": level, "2": level, "3": level},
+                 "ratios": {"1": {"n": int, "acc_pi6": "num?"}}, "interval": str,
+                 "acc_pi6": NUM, "map": NUM, "targets": int, "estimates_per_target": NUM,
+                 "infer_seconds": POS, "render_seconds": POS, "seconds": POS})  # fmt: skip
+    assert out["bench"] == "occlusion" and out["ladders"] == 2
+    assert [(d["from"], d["to"]) for d in out["drops"]] == [(0, 1), (1, 2), (2, 3)]
+    for d in out["drops"]:
+        _check(d, drop)
+    # paired: the same targets at every level
+    assert len({s["n"] for s in out["levels"].values()}) == 1 and out["levels"]["0"]["n"] >= 1
+
+
+@pytest.mark.slow
 def test_gpu_bench_quick(tmp_path):
     """bench/gpu.sh --quick: one JSON line with every section (the CPU half where there is no
     CUDA device, saying so) and its Markdown summary; Cycles skipped with a message when bpy

@@ -107,6 +107,35 @@ def test_paired_drops_and_levels_known_values(tmp_path):
     assert res["per_level"]["2"]["n"] == 5 and res["per_level"]["3"]["n"] == 3
 
 
+def test_level_intervals_and_ratios_to_l0_known_values(tmp_path):
+    _, res = _scored(tmp_path)
+    lad = res["ladder"]
+    # Complete targets: a0, a1 (ladder 0) and c0 (ladder 2). L1 at pi/6: a0 1, a1 0, c0 1.
+    # Ladder sums (1 of 2) and (1 of 1): resamples give 2/4, 2/3, 2/3, 1 -> [0.5, 1].
+    assert lad["levels"]["1"]["ci95_acc_pi6"] == pytest.approx([0.5, 1.0])
+    assert lad["levels"]["0"]["ci95_acc_pi6"] == [1.0, 1.0]
+    r = lad["ratios"]
+    assert set(r) == {"1", "2", "3"} and all(r[k]["n"] == 3 for k in r)
+    # acc(L) / acc(L0): pi/6 L0 3/3, so the ratios are the accuracies; pi/18 L0 2/3 (a0, a1).
+    assert r["1"]["acc_pi6"] == pytest.approx(2 / 3) and r["2"]["acc_pi6"] == pytest.approx(1 / 3)
+    assert r["1"]["acc_pi18"] == pytest.approx(0.5) and r["2"]["acc_pi18"] == 0.0
+    # L1 pi/6 ratio per ladder (num, den): (1, 2), (1, 1): the same resamples as above.
+    assert r["1"]["ci95_acc_pi6"] == pytest.approx([0.5, 1.0])
+    # pi/18: ladder 2 has den 0; the resample of ladder 2 twice (no denominator) is left out,
+    # the rest give 1/2 (ladder 0 twice) or 1/2 (mixed): [0.5, 0.5].
+    assert r["1"]["ci95_acc_pi18"] == pytest.approx([0.5, 0.5])
+    md = ev.markdown_table(res)
+    assert "acc_pi6 / L0" in md and "0.667 [0.500, 1.000]" in md
+
+
+def test_ratio_bootstrap_zero_denominator():
+    ratio, ci = ev._cluster_bootstrap_ratio([np.array([[1.0, 0.0]])] * 2, 1)
+    assert np.isnan(ratio[0]) and np.isnan(ci[0][0]) and np.isnan(ci[1][0])
+    assert ev._finite(ratio[0]) is None
+    ratio, ci = ev._cluster_bootstrap_ratio([np.array([[1.0, 2.0]])], 1)
+    assert ratio[0] == 0.5 and ci is None  # one ladder: no interval
+
+
 def test_bootstrap_interval_known_values_and_determinism():
     # Two ladders of one pair each, drops 1 and 0: resamples give 1, 1/2, 1/2, 0 equally
     # likely, so the 2.5% and 97.5% quantiles are 0 and 1.
@@ -127,7 +156,10 @@ def test_cli_writes_the_ladder_section(tmp_path):
     md = out.with_suffix(".md").read_text()
     assert "Occlusion ladders, paired" in md
     assert "| L0 -> L1 | 4 | 3 | 0.250 [0.000, 0.500] | 0.250 [0.000, 0.500] |" in md
-    assert "| L1 | 3 | 2 | 0.667 | 0.333 |" in md
+    assert (
+        "| L1 | 3 | 2 | 0.667 [0.500, 1.000] | 0.333 [0.000, 0.500] | 0.667 [0.500, 1.000] | "
+        "0.500 [0.500, 0.500] |" in md
+    )
     text = markdown_table({k: v for k, v in json.loads(out.read_text()).items() if k != "ladder"})
     assert "Occlusion ladders" not in text
 

@@ -1,0 +1,159 @@
+"""Occlusion benchmark: a checkpoint's paired occlusion curve on N held-out occlusion ladders.
+
+A ladder (`c2f synth --occlusion-level ladder`) is one scene rendered at every level L0-L3:
+the same targets, poses, lights and background, only the occluders differ. Scoring the same
+targets at every level removes the scene-to-scene variance that independent per-level splits
+carry, so the drop from one level to the next is measured with far more power (docs/results.md,
+"How figures are measured").
+
+The bench renders `--ladders` ladders with the synth preset `--preset` (default
+configs/synth/demo_test.yaml, the demo's held-out generator) and the seed `--seed` (pass one
+you did not tune on), trains nothing, and scores the checkpoint with `c2f infer` + `c2f eval`.
+Rendering is resumable: a re-run with the same arguments reuses the finished ladders.
+
+Prints one JSON line (`bench: occlusion`): `levels` (the paired accuracy per level with its 95%
+interval, over the targets present at every level), `ratios` (accuracy at L over L0, with the
+interval, the paper's robustness figure: 0.82 / 0.59 / 0.34 for L1 / L2 / L3), `drops` (the
+paired drops L -> L+1 with their intervals), `map` and `estimates_per_target`. Intervals are
+`c2f eval`'s: 95% percentile bootstrap over ladders (infer/evaluate.py). Writes OUT/occlusion.json
+and OUT/metrics.md.
+
+    python bench/occlusion.py --checkpoint RUN/checkpoints/last.pt --out OUT --seed 500
+        [--ladders 40] [--preset configs/synth/demo_test.yaml] [--resolution 320x240]
+        [--samples 8] [--workers 2] [--infer-config configs/infer/fast.yaml]
+    python bench/occlusion.py --smoke    # CI: a 2-step toy model on 2 tiny ladders
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SPLIT = "ladder"
+
+
+def _c2f(*args: str) -> None:
+    """Run `c2f ARGS`, failing loudly with its stderr."""
+    out = subprocess.run([sys.executable, "-m", "c2f", *args], cwd=ROOT, capture_output=True,
+                         text=True)  # fmt: skip
+    if out.returncode != 0:
+        raise SystemExit(f"c2f {args[0]} failed ({out.returncode}):\n{out.stderr[-4000:]}")
+
+
+def render(out: Path, args) -> Path:
+    """The ladders' dataset (split `ladder`, one scene per ladder, im_id = level), rendered or
+    resumed."""
+    data = out / "ladders"
+    _c2f("synth", "--config", str(args.preset), "--out", str(data), "--scenes", str(args.ladders),
+         "--seed", str(args.seed), "--split", SPLIT, "--occlusion-level", "ladder",
+         "--resolution", args.resolution, "--samples", str(args.samples),
+         "--workers", str(args.workers), "--quiet")  # fmt: skip
+    return data
+
+
+def figures(metrics: dict, predictions: dict) -> dict:
+    """The bench's figures from `c2f eval`'s metrics and `c2f infer`'s predictions."""
+    ladder = metrics.get("ladder")
+    if ladder is None:
+        raise SystemExit("no ladder target was predicted: nothing to score")
+    estimates = sum(len(im["objects"]) for im in predictions["images"])
+    targets = metrics["overall"]["n"]
+    return {
+        "levels": ladder["levels"],
+        "ratios": ladder.get("ratios", {}),
+        "drops": ladder["pairs"],
+        "interval": ladder["interval"],
+        "acc_pi6": metrics["overall"].get("acc_pi6"),
+        "map": metrics["overall"].get("map"),
+        "map_per_level": {lv: s.get("map") for lv, s in metrics["per_level"].items()},
+        "targets": targets,
+        "estimates_per_target": estimates / targets if targets else None,
+    }
+
+
+def score(data: Path, out: Path, args) -> dict:
+    """`c2f infer` + `c2f eval` on the ladders; the figures and the inference time."""
+    pred, metrics = out / "predictions.json", out / "metrics.json"
+    t0 = time.perf_counter()
+    _c2f("infer", "--checkpoint", args.checkpoint, "--input", str(data), "--out", str(pred),
+         "--config", str(args.infer_config), "--quiet")  # fmt: skip
+    seconds = time.perf_counter() - t0
+    _c2f("eval", "--pred", str(pred), "--gt", str(data), "--out", str(metrics))
+    result = figures(json.loads(metrics.read_text()), json.loads(pred.read_text()))
+    result["infer_seconds"] = seconds
+    return result
+
+
+def smoke_checkpoint(folder: Path) -> str:
+    """A 2-step tiny model on the toy dataset (seconds): the figures mean nothing."""
+    sys.path.insert(0, str(ROOT))
+    from testing.presets import TINY_TRAIN
+    from testing.toydata import write_toy_dataset
+
+    data = write_toy_dataset(folder / "toy", n_images=6, seed=1)
+    _c2f("train", "--config", str(TINY_TRAIN), "--data", str(data), "--out", str(folder / "run"),
+         "--max-steps", "2", "--no-progress")  # fmt: skip
+    return str(folder / "run" / "checkpoints" / "last.pt")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--checkpoint", help="the model (required unless --smoke)")
+    ap.add_argument("--out", help="folder for the rendered ladders and the results")
+    ap.add_argument("--smoke", action="store_true", help="tiny plumbing run for CI")
+    ap.add_argument("--ladders", type=int, default=40, help="ladders (scenes) to render")
+    ap.add_argument("--seed", type=int, default=500, help="base seed of the ladders")
+    ap.add_argument("--preset", default=str(ROOT / "configs" / "synth" / "demo_test.yaml"))
+    ap.add_argument("--resolution", default="320x240")
+    ap.add_argument("--samples", type=int, default=8)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--infer-config", default=str(ROOT / "configs" / "infer" / "fast.yaml"))
+    args = ap.parse_args(argv)
+    tmp = None
+    if args.smoke:
+        tmp = Path(tempfile.mkdtemp(prefix="c2f-occlusion-smoke-"))
+        args.out = args.out or str(tmp / "out")
+        args.checkpoint = smoke_checkpoint(tmp)
+        args.ladders, args.resolution, args.samples, args.workers = 2, "96x72", 1, 1
+    if args.checkpoint is None or args.out is None:
+        print("--checkpoint and --out: required (or --smoke)", file=sys.stderr)
+        return 2
+    if args.ladders < 1:
+        print(f"--ladders: expected an integer >= 1, got {args.ladders}", file=sys.stderr)
+        return 2
+    if not Path(args.checkpoint).is_file():
+        print(f"--checkpoint: {args.checkpoint} not found", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    print(f"[occlusion] rendering {args.ladders} ladders (seed {args.seed})", file=sys.stderr)
+    data = render(out, args)
+    render_seconds = time.perf_counter() - t0
+    print("[occlusion] infer + eval", file=sys.stderr)
+    line = {
+        "bench": "occlusion",
+        "checkpoint": args.checkpoint,
+        "preset": Path(args.preset).name,
+        "seed": args.seed,
+        "ladders": args.ladders,
+        **score(data, out, args),
+        "render_seconds": render_seconds,
+        "seconds": time.perf_counter() - t0,
+    }
+    (out / "occlusion.json").write_text(json.dumps(line, indent=1))
+    print(json.dumps(line))
+    if tmp is not None:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
