@@ -17,6 +17,7 @@ from posecore.config import ConfigError, from_plain, option, read_yaml
 from posecore.config import to_plain as _to_plain
 from posecore.levels import DEFAULT_LEVEL_BINS
 from posecore.pascal3d import PASCAL3D_CATEGORIES
+from synth.assets import backdrop_images, user_hdris
 
 # The 12 categories the built-in shape generators provide: posecore.pascal3d.PASCAL3D_CATEGORIES.
 
@@ -179,7 +180,7 @@ class SynthConfig:
     backdrop_subset: Literal["all", "train", "test"] = option(
         "all",
         "which backdrops: all, or one of two disjoint halves (built-in: fixed lists in "
-        "synth.sampler.BUILTIN_BACKDROPS; a folder: by a hash of each file name)",
+        "synth.assets.BUILTIN_BACKDROPS; a folder: by a hash of each file name)",
     )
     backdrop_p: float = option(1.0, "probability that a scene shows a backdrop (with backdrops)")
     occlusion: OcclusionConfig = option(OcclusionConfig(), "occlusion control of targets")
@@ -290,15 +291,11 @@ def validate(cfg: SynthConfig) -> None:
     pair("light_strength", cfg.light_strength, lo=0.0)
     pair("world_strength", cfg.world_strength, lo=0.0)
     if cfg.hdris is not None:
-        from synth.sampler import user_hdris
-
         if not Path(cfg.hdris).is_dir():
             raise ConfigError(f"hdris: folder not found: {cfg.hdris}")
         if not user_hdris(cfg.hdris):
             raise ConfigError(f"hdris: no .exr or .hdr file in {cfg.hdris}")
     if cfg.backdrops is not None and cfg.backdrops != "builtin":
-        from synth.sampler import backdrop_images
-
         if not Path(cfg.backdrops).is_dir():
             raise ConfigError(
                 f"backdrops: expected builtin or a folder, not found: {cfg.backdrops}"

@@ -297,8 +297,8 @@ def _init_worker(
         _use_tmpdir(Path(tmp_root) / str(os.getpid()))
     silence_stdout()
     from posecore.textures import TextureSource
+    from synth.assets import bundled_hdris
     from synth.blender import passes  # (imports bpy: worker processes only)
-    from synth.sampler import bundled_hdris
     from synth.templates import load_template
 
     try:

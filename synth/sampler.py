@@ -23,15 +23,13 @@ changing one option changes only its aspect of the scene. The camera (`camera_in
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import zlib
-from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 
 from posecore import se3
+from synth.assets import BUILTIN_BACKDROPS, backdrop_images, bundled_hdris, user_hdris
 from synth.config import SynthConfig
 from synth.materials import kelvin_rgb
 from synth.occluder_placement import footprint_radius, rest_rotations
@@ -39,14 +37,6 @@ from synth.pool import GENERIC_CATEGORY, ModelPool, PoolEntry, build_mesh
 from synth.spec import BackdropSpec, BodySpec, LightSpec, MaterialSpec, ObjectSpec, SceneSpec
 from synth.templates import TemplateInfo
 
-#: scikit-image's bundled photographs (skimage.data, no download; none shows a car) used as
-#: built-in backdrops, in two disjoint halves for `backdrop_subset`
-BUILTIN_BACKDROPS: dict[str, tuple[str, ...]] = {
-    "train": ("astronaut", "camera", "chelsea", "coffee", "coins"),
-    "test": ("clock", "hubble_deep_field", "moon", "rocket", "stereo_motorcycle"),
-}
-HDRI_SUFFIXES = (".exr", ".hdr")
-BACKDROP_SUFFIXES = (".jpg", ".jpeg", ".png")
 #: a camera below the horizon (negative elevation) stays this high above the ground (metres)
 MIN_CAMERA_HEIGHT = 0.1
 
@@ -54,45 +44,6 @@ MIN_CAMERA_HEIGHT = 0.1
 def scene_seed(base_seed: int, scene_id: int, attempt: int = 0) -> int:
     """The seed of one scene attempt, derived from the base seed (independent streams)."""
     return int(np.random.SeedSequence([base_seed, scene_id, attempt]).generate_state(1)[0])
-
-
-def bundled_hdris() -> list[str]:
-    """The CC0 HDRIs shipped inside the bpy wheel (found without importing bpy)."""
-    spec = importlib.util.find_spec("bpy")
-    if spec is None or spec.origin is None:
-        return []
-    root = Path(spec.origin).parent
-    return sorted(str(p) for p in root.glob("*/datafiles/studiolights/world/*.exr"))
-
-
-@lru_cache(maxsize=16)
-def user_hdris(folder: str) -> tuple[str, ...]:
-    """The .exr / .hdr files under `folder` (recursive, sorted by relative path)."""
-    root = Path(folder)
-    files = [p for p in root.rglob("*") if p.suffix.lower() in HDRI_SUFFIXES and p.is_file()]
-    return tuple(str(p) for p in sorted(files, key=lambda p: p.relative_to(root).as_posix()))
-
-
-@lru_cache(maxsize=16)
-def backdrop_images(source: str, subset: str = "all") -> tuple[str, ...]:
-    """Backdrop images: "builtin" -> "skimage:NAME" of BUILTIN_BACKDROPS, or the .jpg / .png
-    files under a folder (recursive, sorted); subset train / test: the built-in halves, or
-    for a folder the files whose relative path's CRC-32 is even / odd (stable as files are
-    added)."""
-    if source == "builtin":
-        names = BUILTIN_BACKDROPS.get(subset) or sorted(sum(BUILTIN_BACKDROPS.values(), ()))
-        return tuple(f"skimage:{n}" for n in names)
-    root = Path(source)
-    files = sorted(
-        (p for p in root.rglob("*") if p.suffix.lower() in BACKDROP_SUFFIXES and p.is_file()),
-        key=lambda p: p.relative_to(root).as_posix(),
-    )
-    if subset != "all":
-        parity = 0 if subset == "train" else 1
-        files = [
-            p for p in files if zlib.crc32(p.relative_to(root).as_posix().encode()) % 2 == parity
-        ]
-    return tuple(str(p) for p in files)
 
 
 def aspect_rng(seed: int, aspect: str, *index: int) -> np.random.Generator:
@@ -520,6 +471,7 @@ def _pick_occluder(cfg: SynthConfig, pool: ModelPool, rng, target_category: str)
     return cands[int(rng.integers(len(cands)))]
 
 
+# BUILTIN_BACKDROPS, backdrop_images, bundled_hdris and user_hdris: synth.assets', re-exported.
 __all__ = [
     "BUILTIN_BACKDROPS",
     "aspect_rng",
