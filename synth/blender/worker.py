@@ -24,6 +24,7 @@ from posecore.levels import level_of
 from posecore.records import C2FInfo, CameraRecord, FrameRecord, ObjectRecord
 from synth.blender import passes
 from synth.blender import scene as bscene
+from synth.obj_ids import scaled_obj_id, split_index
 from synth.occluder_placement import (
     CollisionWorld,
     Placement,
@@ -498,14 +499,12 @@ def strip_image_metadata(path: str | Path) -> None:
 def _scaled_models(tmp_scene: Path, spec: SceneSpec, im: ImageLabels) -> dict[int, int]:
     """Give every object of the image rendered as a scaled copy of its model (scale != 1, the
     resized occluders) a model of its own, that scaled mesh, so that the BOP files alone are
-    exact: its obj_id (synth.pipeline.scaled_obj_id: split, scene, spec gt_id), its PLY,
+    exact: its obj_id (synth.obj_ids.scaled_obj_id: split, scene, spec gt_id), its PLY,
     models_info.json and dataset.json `models` entries (category: the source model's,
     instance "<instance>@x<scale>"), registered under the dataset's lock
     (records.register_models) before the scene's transaction commits. Returns {spec gt_id:
     obj_id}. A scene rendered outside a dataset (no dataset.json beside its split folder, as
     in bench/synth_throughput.py) registers nothing: {} (pool obj_id and scale kept)."""
-    from synth.pipeline import scaled_obj_id, split_index
-
     scaled = [o for o in im.objects if float(o.scale) != 1.0]
     root = tmp_scene.parent.parent  # scene_transaction: beside DATASET/<split>/<scene_id>
     if not scaled or not (root / "dataset.json").is_file():

@@ -223,7 +223,7 @@ def test_concurrent_registrations_lose_nothing_and_do_not_depend_on_order(tmp_pa
 
 
 def test_scaled_obj_ids_are_unique_and_above_the_pool():
-    from synth.pipeline import SCALED_OBJ_ID_BASE, scaled_obj_id
+    from synth.obj_ids import SCALED_OBJ_ID_BASE, scaled_obj_id
 
     seen = {
         scaled_obj_id(split, scene, gt)

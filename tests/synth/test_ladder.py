@@ -171,7 +171,7 @@ def test_ladder_image_is_the_single_level_scene_of_the_same_seed(ladders):
             gt_a = json.loads((scene / "scene_gt.json").read_text())[str(lvl)]
             gt_b = json.loads((single / "scene_gt.json").read_text())["0"]
             # a scaled occluder is a model of its own per split, scene and object
-            # (synth.pipeline.scaled_obj_id): the same scaled model under another obj_id
+            # (synth.obj_ids.scaled_obj_id): the same scaled model under another obj_id
             a = [_source(g, c) for g, c in zip(gt_a, _c2f(scene)[str(lvl)], strict=True)]
             b = [_source(g, c) for g, c in zip(gt_b, _c2f(single)["0"], strict=True)]
             assert a == b
