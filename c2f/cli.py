@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "export": ("datasets.export_coco:main", "write a dataset's annotations as COCO (RLE masks)"),
     "train": ("train.cli:main", "train features and neural mesh models"),
     "infer": ("infer.cli:main", "coarse-to-fine 6D pose estimation on images"),
+    "merge": ("infer.merge:main", "combine the shards of c2f infer --shard into one file"),
     "calibrate": ("infer.calibrate:main", "fit estimate probabilities on held-out labelled images"),
     "eval": ("infer.evaluate:main", "score predictions against a dataset"),
     "viz": ("infer.landscape:viz_main", "plots: `c2f viz landscape` (the loss around a pose)"),

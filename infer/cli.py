@@ -32,7 +32,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from infer import predictions as preds
-from infer.args import add_device_argument, check_device, iter_inputs
+from infer import runs
+from infer.args import add_device_argument, check_device, iter_inputs, parse_shard
 from infer.config import InferConfig, load_infer_config
 from infer.estimate import NULL_TRACE, Trace
 from infer.intrinsics import DEFAULT_FOV_DEG, check_fov, parse_K, photo_intrinsics
@@ -116,9 +117,35 @@ def _prepare(args) -> tuple[InferConfig, list, records.DatasetInfo | None, dict 
     return cfg, items, info, box_file
 
 
+def _run_identity(args, cfg: InferConfig, items: list, calibration: Path | None) -> dict:
+    """This run's identity (infer.runs): what a resume must match, and shards of one job."""
+    from train.checkpoint import checkpoint_path
+
+    inp = Path(args.input)
+    root = inp if inp.is_dir() else inp.parent
+    rel = [(sp, sid, im_id, Path(path).relative_to(root).as_posix())
+           for _key, path, _K, sp, sid, im_id, _frame in items]  # fmt: skip
+    options = {
+        "init": args.init,
+        "boxes_sha256": runs.file_sha256(args.boxes) if args.boxes else None,
+        "K": list(parse_K(args.K)) if args.K is not None else None,
+        "fov": args.fov,
+        "split": args.split,
+        "max_images": args.max_images,
+    }
+    return runs.run_identity(
+        shard=args.shard,
+        images=runs.images_identity(rel),
+        checkpoint_sha256=runs.file_sha256(checkpoint_path(args.checkpoint)),
+        calibration_sha256=runs.file_sha256(calibration) if calibration is not None else None,
+        config=runs.config_identity(cfg),
+        options=options,
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     """Exit codes: 0 done, 2 bad input (nothing written), 1 a failed run (no image could be
-    estimated, or an output could not be written)."""
+    estimated, or an output could not be written), 130 interrupted (resumable)."""
     ap = argparse.ArgumentParser(prog="c2f infer", description=__doc__.splitlines()[0])
     ap.add_argument("--checkpoint", required=True)
     ap.add_argument("--input", required=True)
@@ -143,12 +170,22 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--bop-csv", help="also write the BOP results CSV here")
     ap.add_argument("--max-images", type=int, help="stop after N images")
+    ap.add_argument(
+        "--shard",
+        type=parse_shard,
+        default=(0, 1),
+        help="I/N: estimate only images i %% N == I of the input (after --max-images), as "
+        "c2f synth --shard; combine the N outputs with c2f merge",
+    )
     ap.add_argument("--trace", help="also write every hypothesis' path (c2f eval --trace)")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
 
+    partial = runs.partial_path(args.out)
     try:
         cfg, items, info, box_file = _prepare(args)
+        index, count = args.shard
+        mine = [i for i in range(len(items)) if i % count == index]
         from infer.predictor import Predictor
 
         predictor = Predictor(args.checkpoint, args.device, cfg)
@@ -157,91 +194,144 @@ def main(argv: list[str] | None = None) -> int:
                 f"--checkpoint: {args.checkpoint} is a model of {predictor.categories}, but the "
                 f"dataset {args.input} has only {sorted(info.categories)}"
             )
+        identity = _run_identity(args, cfg, items, predictor.calibration_path)
+        header = runs.make_header(identity, bool(args.trace))
+        keys = [(sp, sid, im_id) for _k, _p, _K, sp, sid, im_id, _f in items]
+        state = runs.read_partial(partial, header, keys)
+        writer = runs.PartialWriter(partial, header, state.valid_bytes)
     except (ValueError, OSError) as exc:  # ConfigError, RecordError, CheckpointError too
         print(f"c2f infer: {exc}", file=sys.stderr)
         return 2
+    try:
+        return _estimate(args, predictor, cfg, items, mine, info, box_file, identity, state, writer)
+    finally:
+        writer.close()
+
+
+def _estimate(args, predictor, cfg, items, mine, info, box_file, identity, state, writer) -> int:
+    """Estimate this shard's images not yet in the partial file, appending each as it is made;
+    then, all done, write the outputs and remove the partial file. The exit code."""
+    from tqdm import tqdm
+
     if predictor.calibration_path is not None and not args.quiet:
         p = cfg.estimate.min_probability
         dropped = f"estimates under {p:g} dropped" if p > 0 else "none dropped"
         print(f"c2f infer: probabilities from {predictor.calibration_path} ({dropped})",
               file=sys.stderr)  # fmt: skip
-    from tqdm import tqdm
-
-    out_images, failed, traces = [], 0, []
+    if state.done and not args.quiet:
+        print(f"c2f infer: resuming {writer.path}: {len(state.done)} of {len(mine)} images done",
+              file=sys.stderr)  # fmt: skip
+    lines = dict(state.done)  # index -> {"image": entry, "trace": entry (with --trace)}
+    failed = 0
     cuboids = {m.name: (m.mesh.lower, m.mesh.upper) for m in predictor.models}
-    bar = tqdm(items, desc="images", unit="img", disable=args.quiet)
-    for key, path, K, sp, sid, im_id, frame in bar:
-        try:
-            rgb = records.read_rgb(path)
-            if K is None:
-                K, note = photo_intrinsics(path, rgb.shape[1], rgb.shape[0], args.K, args.fov)
-                if not args.quiet:
-                    tqdm.write(f"c2f infer: camera of {note}", file=sys.stderr)
-            boxes = None
-            if args.init == "boxes":
-                boxes = (
-                    box_file.get(key, box_file.get(path.name, {}))
-                    if box_file is not None
-                    else _gt_boxes(frame, info)
-                )
-            trace = Trace() if args.trace else NULL_TRACE
-            ests, timing = predictor.predict(rgb, K, boxes, trace)
-        except (RecordError, ValueError) as exc:
-            warnings.warn(f"{path}: skipped ({exc})", stacklevel=1)
-            failed += 1
-            continue
-        objs = []
-        for e in ests:
-            vp = (
-                pascal3d.from_cam_from_obj(e.cam_from_obj, K).to_dict()
-                if e.cam_from_obj[2, 3] > 0
-                else None
-            )
-            objs.append(preds.PredictedObject(e.category, e.score, e.cam_from_obj, vp,
-                                              e.extra.get("probability")))  # fmt: skip
-        total = timing["features"] + timing["estimate"]
-        out_images.append(preds.ImagePrediction(sp, sid, im_id, str(path), total, objs))
-        if isinstance(trace, Trace):
-            traces.append({"split": sp, "scene_id": sid, "im_id": im_id, "image": str(path),
-                           "events": trace.events})  # fmt: skip
-        if args.viz:
-            from infer.overlays import write_overlay
-
-            gt = None
-            if frame is not None and info is not None:
-                gt = [
-                    (info.category_of(o.obj_id), o.cam_from_obj)
-                    for o in frame.objects
-                    if o.cam_from_obj is not None and (o.c2f is None or o.c2f.role == "target")
-                ]
-            name = key.replace("/", "_") + ".png"
-            prep_host, models_host = predictor.on_host(timing["prepared"])  # numpy drawing
+    todo = [i for i in mine if i not in lines]
+    bar = tqdm(todo, desc="images", unit="img", disable=args.quiet)
+    try:
+        for i in bar:
+            key, path, K, sp, sid, im_id, frame = items[i]
             try:
-                write_overlay(Path(args.viz) / name, rgb, K, ests, cuboids, prep_host,
-                              models_host, gt)  # fmt: skip
+                rgb = records.read_rgb(path)
+                if K is None:
+                    K, note = photo_intrinsics(path, rgb.shape[1], rgb.shape[0], args.K, args.fov)
+                    if not args.quiet:
+                        tqdm.write(f"c2f infer: camera of {note}", file=sys.stderr)
+                boxes = None
+                if args.init == "boxes":
+                    boxes = (
+                        box_file.get(key, box_file.get(path.name, {}))
+                        if box_file is not None
+                        else _gt_boxes(frame, info)
+                    )
+                trace = Trace() if args.trace else NULL_TRACE
+                ests, timing = predictor.predict(rgb, K, boxes, trace)
+            except (RecordError, ValueError) as exc:
+                warnings.warn(f"{path}: skipped ({exc})", stacklevel=1)
+                failed += 1
+                continue
+            objs = []
+            for e in ests:
+                vp = (
+                    pascal3d.from_cam_from_obj(e.cam_from_obj, K).to_dict()
+                    if e.cam_from_obj[2, 3] > 0
+                    else None
+                )
+                objs.append(preds.PredictedObject(e.category, e.score, e.cam_from_obj, vp,
+                                                  e.extra.get("probability")))  # fmt: skip
+            total = timing["features"] + timing["estimate"]
+            entry = preds.image_record(
+                preds.ImagePrediction(sp, sid, im_id, str(path), total, objs)
+            )
+            trace_entry = None
+            if isinstance(trace, Trace):
+                trace_entry = records.finite_or_none(
+                    {
+                        "split": sp,
+                        "scene_id": sid,
+                        "im_id": im_id,
+                        "image": str(path),
+                        "events": trace.events,
+                    }  # fmt: skip
+                )
+            try:
+                writer.append(i, entry, trace_entry)
             except OSError as exc:
-                print(f"c2f infer: --viz: cannot write {name}: {exc}", file=sys.stderr)
+                print(f"c2f infer: cannot write {writer.path}: {exc}", file=sys.stderr)
                 return 1
-        bar.set_postfix(objects=len(objs), s=f"{total:.1f}")
-    if items and not out_images:
-        print(f"c2f infer: none of the {len(items)} images could be estimated ({failed} "
+            lines[i] = {"image": entry, "trace": trace_entry}
+            if args.viz:
+                from infer.overlays import write_overlay
+
+                gt = None
+                if frame is not None and info is not None:
+                    gt = [
+                        (info.category_of(o.obj_id), o.cam_from_obj)
+                        for o in frame.objects
+                        if o.cam_from_obj is not None and (o.c2f is None or o.c2f.role == "target")
+                    ]
+                name = key.replace("/", "_") + ".png"
+                prep_host, models_host = predictor.on_host(timing["prepared"])  # numpy drawing
+                try:
+                    write_overlay(Path(args.viz) / name, rgb, K, ests, cuboids, prep_host,
+                                  models_host, gt)  # fmt: skip
+                except OSError as exc:
+                    print(f"c2f infer: --viz: cannot write {name}: {exc}", file=sys.stderr)
+                    return 1
+            bar.set_postfix(objects=len(objs), s=f"{total:.1f}")
+    except KeyboardInterrupt:
+        print(f"c2f infer: interrupted with {len(lines)} of {len(mine)} images done (in "
+              f"{writer.path}); the same command resumes", file=sys.stderr)  # fmt: skip
+        return 130
+    if mine and not lines:
+        writer.close(remove=True)  # nothing was estimated: leave nothing behind
+        print(f"c2f infer: none of the {len(mine)} images could be estimated ({failed} "
               f"skipped, see the warnings); nothing written", file=sys.stderr)  # fmt: skip
         return 1
+    # the order of the files: by image, whatever order (or run) estimated them
+    order = sorted(lines, key=lambda i: preds.image_key(lines[i]["image"]))
+    entries = [lines[i]["image"] for i in order]
+    run = {**identity, "in_shard": len(mine), "failed": len(mine) - len(entries)}
     try:
-        preds.write(args.out, out_images, str(args.checkpoint), predictor.categories)
+        records.atomic_write_json(
+            args.out, preds.document(entries, str(args.checkpoint), predictor.categories, run)
+        )
         if args.trace:
             from infer.trace import write_trace
 
-            write_trace(args.trace, traces, str(args.checkpoint))
+            write_trace(args.trace, [lines[i]["trace"] for i in order], str(args.checkpoint))
         if args.bop_csv:
             obj_ids = {}
             if info is not None:
                 for oid, m in sorted(info.models.items()):
                     obj_ids.setdefault(m.category, oid)
-            preds.write_bop_csv(args.bop_csv, out_images, obj_ids)
+            images = [preds.image_from_record(e, str(args.out)) for e in entries]
+            preds.write_bop_csv(args.bop_csv, images, obj_ids)
     except OSError as exc:
         print(f"c2f infer: cannot write the outputs: {exc}", file=sys.stderr)
         return 1
-    n_obj = sum(len(im.objects) for im in out_images)
-    print(f"c2f infer: {len(out_images)} images, {n_obj} objects, {failed} skipped -> {args.out}")
+    writer.close(remove=True)  # every output is written: the run is finished
+    n_obj = sum(len(e["objects"]) for e in entries)
+    skipped = len(mine) - len(entries)
+    shard = f" (shard {args.shard[0]}/{args.shard[1]})" if args.shard[1] > 1 else ""
+    print(f"c2f infer: {len(entries)} images{shard}, {n_obj} objects, {skipped} skipped -> "
+          f"{args.out}")  # fmt: skip
     return 0

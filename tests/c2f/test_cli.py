@@ -18,6 +18,7 @@ def test_help_lists_subcommands(capsys):
         "train",
         "infer",
         "eval",
+        "merge",
         "viz",
         "demo",
     ):
@@ -66,6 +67,7 @@ def test_every_subcommand_help_renders(capsys):
         (["augment", "--in", "{tmp}/nowhere", "--out", "{tmp}/o"], "--in"),
         (["occlude", "--in", "{tmp}/nowhere", "--out", "{tmp}/o", "--level", "1"], "--in"),
         (["demo", "--out", "{tmp}/o", "--minutes", "-1"], "--minutes"),
+        (["merge", "{tmp}/nowhere.json", "--out", "{tmp}/m.json"], "nowhere.json: file not found"),
     ],
 )  # fmt: skip
 def test_bad_input_exits_2_with_one_line_in_every_subcommand(argv, named, tmp_path, capsys):
