@@ -26,7 +26,7 @@ def add_device_argument(ap: argparse.ArgumentParser) -> None:
         default="cpu",
         help="cpu | cuda | cuda:K: where the network and the whole estimator run (coarse "
         "grid, refinement, pixel competition); the same code on either. cuda:K picks GPU K of "
-        "this machine: one process per GPU, e.g. with --shard K/N",
+        "this machine: one process per GPU, each with a shard of the images",
     )
 
 

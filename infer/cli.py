@@ -1,10 +1,10 @@
 """`c2f infer`: coarse-to-fine 6D pose estimation with a trained checkpoint.
 
     c2f infer --checkpoint RUN/checkpoints/last.pt --input DIR|IMAGE --out PRED.json
-              [--config configs/infer/X.yaml] [--viz DIR] [--device cpu|cuda]
+              [--config configs/infer/X.yaml] [--viz DIR] [--device cpu|cuda|cuda:K]
               [--init generative|boxes] [--boxes FILE] [--no-multi-object]
               [--split S] [--K fx,fy,cx,cy | --fov DEG] [--bop-csv PATH]
-              [--max-images N] [--trace TRACE.json]
+              [--max-images N] [--shard I/N] [--trace TRACE.json]
 
 --input is a dataset folder (dataset.json: every image of the split(s), with its K and, for
 --viz and --init boxes, its ground truth), a folder of images, or one image (then the camera
@@ -16,10 +16,22 @@ JSON {"image key": {"category": [[x, y, w, h], ...]}} with keys "split/scene_id/
 image file names. --trace records every hypothesis' path through the estimator (proposed,
 refined, dropped as a duplicate, final) for `c2f eval --trace`.
 
+Dataset scale (infer.runs, docs/design.md "Predictions at dataset scale"): each image's
+predictions are appended to `<--out>.partial.jsonl` as they are made, and the outputs are
+written (atomically, images in (split, scene_id, im_id) order) when the shard's last image is
+done, the partial file removed. Re-running the same command after a kill resumes: finished
+images are skipped; a partial file of other arguments (checkpoint or calibration bytes,
+config, --init/--boxes/--K/--fov/--split/--max-images, the input's image list, --shard,
+--trace) is refused. --shard I/N estimates images i % N == I of the input (after
+--max-images), the convention of `c2f synth --shard`; `c2f merge` joins the N outputs. One
+process per GPU: `for k in 0 1 2 3; do c2f infer ... --out P$k.json --shard $k/4
+--device cuda:$k & done; wait`; processes may share the coarse cache folder (atomic writes).
+
 Exit codes: 0 done; 2 bad input (a bad argument, config, checkpoint or input, named in one line;
-every argument is checked before the model loads, and nothing is written); 1 a failed run (no
-image could be estimated, or an output could not be written). An unreadable image is skipped
-with a warning.
+every argument is checked before the model loads, the partial file right after it, and nothing
+is written before all pass); 1 a failed run (no image could be estimated, or an output could
+not be written); 130 interrupted (Ctrl-C; the same command resumes). An unreadable image is
+skipped with a warning (and tried again by a resumed run).
 """
 
 from __future__ import annotations

@@ -113,7 +113,7 @@ def merge(paths: list[Path]) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="c2f merge", description=__doc__.splitlines()[0])
-    ap.add_argument("pred", nargs="+", help="the shards' predictions JSON (c2f infer --shard)")
+    ap.add_argument("pred", nargs="+", help="the shards' predictions JSON (c2f infer, sharded)")
     ap.add_argument("--out", required=True, help="merged predictions JSON")
     args = ap.parse_args(argv)
     paths = [Path(p) for p in args.pred]
