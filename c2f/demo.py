@@ -8,9 +8,9 @@ skipped when a re-run finds it finished (DIR/stages.json):
     1. synth-train   training scenes (configs/synth/demo_train.yaml)
     2. synth-test    held-out test splits test_L0 .. test_L3 (configs/synth/demo_test.yaml):
                      the same scenes (seed) at every level, only the occluders differ
-    3. train         configs/train/cpu_diverse.yaml (TRAIN_CONFIG): its optim.max_steps at
-                     --minutes 30, scaled with --minutes
-    4. synth-val     validation splits val_L0 .. val_L3 (demo_test.yaml, another seed)
+    3. synth-val     validation splits val_L0 .. val_L3 (demo_test.yaml, another seed)
+    4. train         configs/train/cpu_diverse.yaml (TRAIN_CONFIG): its optim.max_steps at
+                     --minutes 30, scaled with --minutes; validated on the synth-val splits
        calibrate     `c2f calibrate` on them: the estimates' probabilities (infer/calibrate.py)
     5. infer         coarse-to-fine with multi-object reasoning on the test splits (+ overlays)
     6. eval          metrics per occlusion level
@@ -207,9 +207,13 @@ def _run(args: argparse.Namespace, stages: Stages) -> None:
                *common)], plan)  # fmt: skip
     stages.run("synth-test", _level_splits(test_data, "test", plan["test_scenes"], 100, common),
                plan)  # fmt: skip
+    # Validation scenes (the test generator, another seed, every level) before training: the
+    # run validates on them (`--val`, the same images for every seed) and calibrates on them.
+    val_data = out / "data_val"
+    stages.run("synth-val", _level_splits(val_data, "val", plan["val_scenes"], 7, common), plan)
     run_dir = out / "run"
     train_cmd = _c2f(
-        "train", "--config", TRAIN_CONFIG, "--data", str(train_data),
+        "train", "--config", TRAIN_CONFIG, "--data", str(train_data), "--val", str(val_data),
         "--out", str(run_dir), "--max-steps", str(plan["steps"]), "--no-progress",
     )  # fmt: skip
     if plan["image_size"]:
@@ -218,7 +222,7 @@ def _run(args: argparse.Namespace, stages: Stages) -> None:
         shutil.rmtree(run_dir)  # another plan: start the run afresh
     stages.run("train", [train_cmd], plan)
     ckpt = run_dir / "checkpoints" / "last.pt"
-    _calibrate(ckpt, out / "data_val", stages, plan, common)
+    _calibrate(ckpt, val_data, stages, plan)
     pred, viz = out / "predictions.json", out / "overlays"
     stages.run("infer", [_c2f("infer", "--checkpoint", str(ckpt), "--input", str(test_data),
                "--out", str(pred), "--config", plan["infer_config"], "--quiet")], plan)  # fmt: skip
@@ -243,12 +247,10 @@ def _level_splits(
     ]  # fmt: skip
 
 
-def _calibrate(ckpt: Path, val_data: Path, stages: Stages, plan: dict, common: list[str]) -> None:
-    """Held-out validation scenes (the test generator, another seed, every level) and the
-    model's probability calibration on them (`c2f calibrate`, written beside the checkpoint,
-    where `c2f infer` finds it). A model too weak to give both real and false estimates
-    there (the tiny run) is left uncalibrated, which the report says."""
-    stages.run("synth-val", _level_splits(val_data, "val", plan["val_scenes"], 7, common), plan)
+def _calibrate(ckpt: Path, val_data: Path, stages: Stages, plan: dict) -> None:
+    """The model's probability calibration on the validation scenes (`c2f calibrate`, written
+    beside the checkpoint, where `c2f infer` finds it). A model too weak to give both real
+    and false estimates there (the tiny run) is left uncalibrated, which the report says."""
     # infer.calibrate.default_path's rule (the demo drives the packages through subprocesses)
     calib = ckpt.with_name(ckpt.stem + ".calibration.json")
     if stages.done.get("calibrate", {}).get("plan") == plan:

@@ -71,7 +71,13 @@ def test_tiny_demo_end_to_end(tmp_path):
         assert int(cells[0]) == m["n"]
         assert math.isclose(float(cells[1]), m["acc_pi6"], abs_tol=5e-4)
     stages = json.loads((out / "stages.json").read_text())
-    assert set(stages) >= {"synth-train", "synth-test", "train", "infer", "eval"}
+    assert set(stages) >= {"synth-train", "synth-test", "synth-val", "train", "infer", "eval"}
+    # the run validated on the demo's validation scenes (the same for every seed), not on a
+    # share of its training images
+    import yaml
+
+    run_cfg = yaml.safe_load((out / "run" / "config.yaml").read_text())
+    assert [s["path"] for s in run_cfg["data"]["val_sources"]] == [str(out / "data_val")]
     # a re-run reuses every stage
     res2 = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert res2.returncode == 0 and res2.stdout.count("reused") >= 5

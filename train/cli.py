@@ -1,7 +1,7 @@
 """`c2f train`: train features and neural meshes on one or more datasets.
 
     c2f train --config configs/train/cpu.yaml --data DIR [--data NAME=DIR:WEIGHT ...] --out RUN
-              [--max-steps N] [--device auto|cpu|cuda|cuda:N] [--resume]
+              [--val DIR ...] [--max-steps N] [--device auto|cpu|cuda|cuda:N] [--resume]
               [--pretrained PATH|imagenet|none] [--optim.lr 3e-4 --data.image_size ... any field]
 
 Scale out with `torchrun --nproc_per_node N -m train.cli ...` (DDP; gloo on CPU, nccl on GPU).
@@ -52,8 +52,9 @@ BAD_INPUT_EXIT, FAILED_RUN_EXIT = 2, 1
 #: what --device / device accepts
 
 USAGE = (
-    "c2f train --out RUN [--config YAML] [--data [NAME=]DIR[:WEIGHT] ...] [--max-steps N]\n"
-    "                 [--device auto|cpu|cuda|cuda:N] [--resume] [--pretrained PATH|imagenet|none]"
+    "c2f train --out RUN [--config YAML] [--data [NAME=]DIR[:WEIGHT] ...] [--val DIR ...]\n"
+    "                 [--max-steps N] [--device auto|cpu|cuda|cuda:N] [--resume]\n"
+    "                 [--pretrained PATH|imagenet|none]"
     "\n                 [--SECTION.FIELD VALUE ...]   (--help lists every flag)"
 )
 
@@ -73,6 +74,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="[NAME=]DIR[:WEIGHT]",
         help="dataset folder, optionally named and weighted; repeat to mix datasets",
+    )
+    ap.add_argument(
+        "--val",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="dataset to validate on (its val / val_* splits), the same for every seed; repeat "
+        "to add more (default: the training data's val split, else a fixed hold-out)",
     )
     ap.add_argument("--out", required=True, help="run folder (config, logs, checkpoints)")
     ap.add_argument("--max-steps", type=int, help="optimiser steps (= --optim.max_steps)")
@@ -111,6 +120,8 @@ def resolve_config(args: argparse.Namespace) -> TrainConfig:
         cfg = TrainConfig()
     if args.data:
         cfg.data.sources = [parse_data_source(d) for d in args.data]
+    if args.val:
+        cfg.data.val_sources = [parse_data_source(d, "--val") for d in args.val]
     for key, value in vars(args).items():
         if key.startswith("set::") and value is not None:
             set_field(cfg, key[len("set::") :], value)

@@ -55,11 +55,18 @@ class DataConfig:
 
     sources: list[DataSource] = _f([], "datasets with mixing weights (--data name=DIR:W)")
     split: str = _f("train", "split folder of every dataset to train on")
+    val_sources: list[DataSource] = _f(
+        [],
+        "datasets to validate on, instead of the training data's own val split or hold-out "
+        "(--val DIR): their splits named val_split or val_split_* (e.g. val_L0 .. val_L3)",
+    )
     val_split: str = _f("val", "split folder to validate on, where a dataset has it")
     val_holdout: float = _f(
         0.1, "share of training images held out for validation when no dataset has val_split"
     )
-    val_max_images: int = _f(64, "at most this many validation samples (fixed, seeded)")
+    val_max_images: int = _f(
+        64, "at most this many validation samples (a fixed draw, the same for every seed)"
+    )
     categories: list[str] = _f([], "categories to train (empty: every labelled category)")
     roles: list[str] = _f(["target"], "object roles (scene_gt_c2f role) to train on")
     image_size: list[int] = _f([320, 448], "training canvas [H, W], multiples of 32")
@@ -396,12 +403,13 @@ def load_config(path: str | Path) -> TrainConfig:
 
 def leaf_fields() -> list[tuple[str, Any, str]]:
     """(dotted name, type, help) of every scalar or list field of TrainConfig, e.g.
-    ("optim.lr", float, ...). data.sources is left out: the CLI sets it with --data."""
-    return _leaf_fields(TrainConfig, skip=("data.sources",))
+    ("optim.lr", float, ...). data.sources and data.val_sources are left out: the CLI sets
+    them with --data and --val."""
+    return _leaf_fields(TrainConfig, skip=("data.sources", "data.val_sources"))
 
 
-def parse_data_source(text: str) -> DataSource:
-    """`DIR`, `DIR:WEIGHT`, `NAME=DIR` or `NAME=DIR:WEIGHT` -> DataSource."""
+def parse_data_source(text: str, flag: str = "--data") -> DataSource:
+    """`DIR`, `DIR:WEIGHT`, `NAME=DIR` or `NAME=DIR:WEIGHT` -> DataSource (errors name `flag`)."""
     name = ""
     rest = text
     head, sep, tail = text.partition("=")
@@ -416,7 +424,7 @@ def parse_data_source(text: str) -> DataSource:
         except ValueError:
             pass
     if not rest:
-        raise ConfigError(f"--data {text!r}: expected DIR, DIR:WEIGHT or NAME=DIR:WEIGHT")
+        raise ConfigError(f"{flag} {text!r}: expected DIR, DIR:WEIGHT or NAME=DIR:WEIGHT")
     if not (weight > 0 and math.isfinite(weight)):
-        raise ConfigError(f"--data {text!r}: expected a weight > 0, got {weight}")
+        raise ConfigError(f"{flag} {text!r}: expected a weight > 0, got {weight}")
     return DataSource(path=rest, weight=weight, name=name or Path(rest).name)

@@ -6,14 +6,21 @@ of the camera, a role in data.roles, a known category, some visible pixels) and 
 cuboid per category (the first source's; other sources' translations are scaled onto it).
 `StepSampler` draws the `SampleKey`s of each optimiser step from (config seed, step,
 micro-batch, rank) alone, so the data order does not depend on where a run was resumed;
-`validation_keys` is the fixed validation list. The samples themselves are made by
+`validation_keys` is the fixed validation list.
+
+Validation never depends on the training seed, so that runs of one recipe with other seeds are
+scored on the same images (their figures are comparable): the images come from `data.val_sources`
+(`c2f train --val DIR`: every split named `data.val_split` or `<val_split>_*`, e.g. the demo's
+val_L0 .. val_L3), else from each training source's `val_split`, else from a hold-out of the
+training images drawn by a hash of each image's scene and id alone; `validation_keys` picks
+among them with a fixed generator (VAL_SEED). The samples themselves are made by
 `train.data.ObjectSampleDataset`.
 """
 
 from __future__ import annotations
 
+import hashlib
 import warnings
-import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -103,10 +110,30 @@ def category_of(obj: records.ObjectRecord, info: records.DatasetInfo) -> str:
     return info.category_of(obj.obj_id)
 
 
-def _held_out(seed: int, scene: str, im_id: int, share: float) -> bool:
-    """Deterministic per-image hold-out draw (an image is wholly train or wholly val)."""
-    h = zlib.crc32(f"{seed}:{scene}:{im_id}".encode())
-    return h / 2**32 < share
+#: The generator seed of the validation list and of its samples: fixed, not the training seed.
+VAL_SEED = 0
+
+
+def _held_out(scene: str, im_id: int, share: float) -> bool:
+    """Deterministic per-image hold-out draw (an image is wholly train or wholly val), from the
+    image's scene folder name and id alone: the same images for every training seed."""
+    # sha256, not crc32: crc32 is linear, so images of one im_id in scenes whose names differ
+    # in a digit land close together (a ladder's im_id is its level: whole levels held out).
+    digest = hashlib.sha256(f"{Path(scene).name}:{im_id}".encode()).digest()
+    return int.from_bytes(digest[:8], "big") / 2**64 < share
+
+
+def _val_splits(path: Path, val_split: str) -> list[str]:
+    """The validation splits of a `data.val_sources` dataset: `val_split` itself and every
+    `<val_split>_*` split (e.g. val_L0 .. val_L3), sorted."""
+    if not val_split:
+        return []
+    found = sorted(
+        d.name
+        for d in path.iterdir()
+        if d.is_dir() and (d.name == val_split or d.name.startswith(val_split + "_"))
+    )
+    return found
 
 
 def _scan_split(
@@ -150,24 +177,30 @@ def _scan_split(
     return refs
 
 
-def build_index(cfg: DataConfig, seed: int = 0) -> TrainIndex:
-    """Scan every source's train (and val) split for usable objects.
+def _open_source(s, flag: str, weight: float) -> SourceIndex:
+    """A DataSource's folder and dataset.json; DataError naming the flag and folder."""
+    path = Path(s.path)
+    if not (path / "dataset.json").is_file():
+        raise DataError(f"{flag} {path}: no dataset.json (not a dataset folder)")
+    try:
+        info = records.read_dataset_info(path)
+    except records.RecordError as exc:
+        raise DataError(f"{flag} {path}: {exc}") from None
+    return SourceIndex(s.name or path.name, path, weight, info)
+
+
+def build_index(cfg: DataConfig) -> TrainIndex:
+    """Scan every source's train (and val) split for usable objects; `data.val_sources`
+    come last in `sources`, with weight 0 and no training objects (never drawn by
+    StepSampler), and are then the only validation data.
 
     Raises DataError: no source; a source without dataset.json; a requested category with
-    no labelled object in any source; no usable object at all.
+    no labelled object in any source; no usable object at all; a val source with no
+    validation object of a trained category.
     """
     if not cfg.sources:
         raise DataError("data.sources: no dataset given (use --data DIR)")
-    sources: list[SourceIndex] = []
-    for s in cfg.sources:
-        path = Path(s.path)
-        if not (path / "dataset.json").is_file():
-            raise DataError(f"--data {path}: no dataset.json (not a dataset folder)")
-        try:
-            info = records.read_dataset_info(path)
-        except records.RecordError as exc:
-            raise DataError(f"--data {path}: {exc}") from None
-        sources.append(SourceIndex(s.name or path.name, path, s.weight, info))
+    sources = [_open_source(s, "--data", s.weight) for s in cfg.sources]
     wanted = set(cfg.categories) if cfg.categories else None
     if wanted:
         for c in sorted(wanted):
@@ -179,14 +212,15 @@ def build_index(cfg: DataConfig, seed: int = 0) -> TrainIndex:
     any_val_split = False
     for src in sources:
         src.train = _scan_split(src, cfg.split, wanted, cfg.roles)
-        val = _scan_split(src, cfg.val_split, wanted, cfg.roles) if cfg.val_split else []
+        own_val = cfg.val_split and not cfg.val_sources
+        val = _scan_split(src, cfg.val_split, wanted, cfg.roles) if own_val else []
         if val:
             any_val_split = True
         src.val = val
-    if not any_val_split and cfg.val_holdout > 0:
+    if not any_val_split and not cfg.val_sources and cfg.val_holdout > 0:
         for src in sources:
-            keep = [r for r in src.train if not _held_out(seed, r.scene, r.im_id, cfg.val_holdout)]
-            src.val = [r for r in src.train if _held_out(seed, r.scene, r.im_id, cfg.val_holdout)]
+            keep = [r for r in src.train if not _held_out(r.scene, r.im_id, cfg.val_holdout)]
+            src.val = [r for r in src.train if _held_out(r.scene, r.im_id, cfg.val_holdout)]
             # A tiny dataset keeps at least one training object.
             src.train = keep if keep else src.train
     found: dict[str, int] = {}
@@ -228,7 +262,29 @@ def build_index(cfg: DataConfig, seed: int = 0) -> TrainIndex:
             src.scale[cat] = scale
     # Sources with no object of any trained category get no samples.
     sources = [s for s in sources if s.train]
+    for s in cfg.val_sources:
+        sources.append(_val_source(s, cfg, cuboids))
     return TrainIndex(sources, cuboids, unit)
+
+
+def _val_source(s, cfg: DataConfig, cuboids: dict) -> SourceIndex:
+    """A `data.val_sources` dataset: its validation splits' objects of the trained categories,
+    translations scaled onto the trained cuboids (as build_index scales training sources)."""
+    src = _open_source(s, "--val", 0.0)
+    splits = _val_splits(src.path, cfg.val_split)
+    for split in splits:
+        src.val += _scan_split(src, split, set(cuboids), cfg.roles)
+    if not src.val:
+        raise DataError(
+            f"--val {src.path}: no labelled object of {sorted(cuboids)} (role in {cfg.roles}) "
+            f"in a split named {cfg.val_split!r} or {cfg.val_split + '_*'!r} (found "
+            f"{splits or 'none'})"
+        )
+    for cat in sorted({r.category for r in src.val}):
+        ci = src.info.categories[cat]
+        ratio = np.subtract(*cuboids[cat][::-1]) / np.subtract(ci.cuboid_upper, ci.cuboid_lower)
+        src.scale[cat] = float(np.exp(np.log(ratio).mean()))
+    return src
 
 
 # --------------------------------------------------------------------------- sampling
@@ -277,12 +333,13 @@ class StepSampler(Sampler[list[SampleKey]]):
                 yield self.batch(step, micro)
 
 
-def validation_keys(index: TrainIndex, max_images: int, seed: int) -> list[SampleKey]:
-    """A fixed list of validation samples: up to max_images, spread over the sources in
-    proportion to their weights (keys into each source's `val` list)."""
+def validation_keys(index: TrainIndex, max_images: int) -> list[SampleKey]:
+    """The fixed list of validation samples: up to max_images of all sources' `val` objects,
+    a uniform draw by the fixed generator VAL_SEED (the same for every training seed), in
+    index order (keys into each source's `val` list)."""
     pool = [(si, i) for si, s in enumerate(index.sources) for i in range(len(s.val))]
     if not pool:
         return []
-    rng = np.random.default_rng([seed, 2])
+    rng = np.random.default_rng([VAL_SEED, 2])
     order = rng.permutation(len(pool))[:max_images]
-    return [SampleKey(pool[j][0], pool[j][1], int(seed)) for j in sorted(order)]
+    return [SampleKey(pool[j][0], pool[j][1], VAL_SEED) for j in sorted(order)]

@@ -34,7 +34,14 @@ from train.backbones import FEATURE_STRIDE, build_feature_net, sample_at_pixels
 from train.checkpoint import read_checkpoint, remove_stale_temporaries, save_checkpoint
 from train.config import ConfigError, TrainConfig, to_dict
 from train.data import ObjectSampleDataset, make_loader
-from train.index import SampleKey, StepSampler, TrainIndex, build_index, validation_keys
+from train.index import (
+    VAL_SEED,
+    SampleKey,
+    StepSampler,
+    TrainIndex,
+    build_index,
+    validation_keys,
+)
 from train.loss import batch_contrastive_loss
 from train.memory import MeshStats, NeuralMeshBank, neighbour_mask
 from train.validation import correspondence_accuracy
@@ -210,7 +217,7 @@ def train(
         raise ConfigError(f"{ckpt_path} exists: pass --resume to continue it, or another --out")
 
     # ---- data and neural meshes
-    index: TrainIndex = build_index(cfg.data, cfg.seed)
+    index: TrainIndex = build_index(cfg.data)
     if saved is not None:
         bank = NeuralMeshBank.from_state_dict(saved["memory"])
         if sorted(bank.categories) != index.categories:
@@ -237,11 +244,11 @@ def train(
     train_set = ObjectSampleDataset(
         index, "train", cfg.data, cfg.augment, geometry, bank.categories, train_mode=True
     )
-    val_keys = validation_keys(index, cfg.data.val_max_images, cfg.seed)
+    val_keys = validation_keys(index, cfg.data.val_max_images)
     val_part = "val"
     if not val_keys:  # no held-out data: un-augmented training images, to see progress
         pool = [(si, i) for si, s in enumerate(index.sources) for i in range(len(s.train))]
-        val_keys = [SampleKey(si, i, cfg.seed) for si, i in pool[: cfg.data.val_max_images]]
+        val_keys = [SampleKey(si, i, VAL_SEED) for si, i in pool[: cfg.data.val_max_images]]
         val_part = "train"
     val_set = ObjectSampleDataset(
         index, val_part, cfg.data, cfg.augment, geometry, bank.categories, train_mode=False

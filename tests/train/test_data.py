@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import shutil
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,13 +17,13 @@ from posecore.diff import transform_points, vertex_visibility
 from testing.toydata import write_toy_dataset
 from train.config import DataConfig, DataSource
 from train.data import ObjectSampleDataset, collate
-from train.index import DataError, SampleKey, StepSampler, build_index
+from train.index import DataError, SampleKey, StepSampler, build_index, validation_keys
 from train.memory import NeuralMeshBank
 from train.photometric import color_jitter
 
 
 def _dataset(cfg, train_mode=True, part="train"):
-    index = build_index(cfg.data, cfg.seed)
+    index = build_index(cfg.data)
     bank = NeuralMeshBank.create(index.cuboids, cfg.memory.n_vertices, 8, 4, 0)
     geom = {c: (bank[c].vertices.numpy(), bank[c].faces.numpy()) for c in bank.categories}
     ds = ObjectSampleDataset(index, part, cfg.data, cfg.augment, geom, bank.categories, train_mode)
@@ -111,7 +112,7 @@ def test_hflip_pose_equals_vertex_reindexing(tiny_config):
 
 
 def test_step_sampler_depends_only_on_the_step(toy_dataset):
-    index = build_index(DataConfig(sources=[DataSource(str(toy_dataset))]), 0)
+    index = build_index(DataConfig(sources=[DataSource(str(toy_dataset))]))
     full = list(StepSampler(index, 3, 2, 0, 5, seed=1))
     tail = list(StepSampler(index, 3, 2, 2, 5, seed=1))
     assert full[4:] == tail and len(full) == 10
@@ -207,3 +208,62 @@ def test_object_size_zero_changes_nothing(tiny_config):
     sa, sb = a[SampleKey(0, 2, 11)], b[SampleKey(0, 2, 11)]
     for k in sa:
         assert torch.equal(torch.as_tensor(sa[k]), torch.as_tensor(sb[k])), k
+
+
+# --------------------------------------------------------------------------- fixed validation
+
+
+def _val_refs(index) -> list[tuple[str, int, int]]:
+    return [(Path(r.scene).name, r.im_id, r.gt_id) for s in index.sources for r in s.val]
+
+
+def test_val_sources_validate_on_their_val_splits_only(toy_dataset, tmp_path):
+    """--val DIR: validation comes from DIR's val and val_* splits (not its train split, not
+    the training data); the training data loses no image to a hold-out; the val source is
+    never drawn for training."""
+    val = write_toy_dataset(tmp_path / "val", n_images=4, seed=11, split="val_L0")
+    write_toy_dataset(val, n_images=3, seed=12, split="val_L1")
+    write_toy_dataset(val, n_images=2, seed=13, split="train")  # not a validation split
+    held = build_index(DataConfig(sources=[DataSource(str(toy_dataset))]))
+    cfg = DataConfig(sources=[DataSource(str(toy_dataset))], val_sources=[DataSource(str(val))])
+    index = build_index(cfg)
+    train_src, val_src = index.sources
+    assert val_src.path == val and val_src.weight == 0.0 and val_src.train == []
+    assert train_src.val == [] and len(train_src.train) == 12  # all 12 toy images train
+    assert len(held.sources[0].train) < 12  # without --val a hold-out is taken from them
+    assert sorted({Path(r.scene).parent.name for r in val_src.val}) == ["val_L0", "val_L1"]
+    assert len(val_src.val) == 7 and val_src.scale == {"car": 1.0}
+    keys = validation_keys(index, 64)
+    assert {k.source for k in keys} == {1} and len(keys) == 7
+    drawn = {k.source for b in StepSampler(index, 4, 1, 0, 20, seed=3) for k in b}
+    assert drawn == {0}
+    # the training draws are those of the run without a val source
+    plain = build_index(DataConfig(sources=[DataSource(str(toy_dataset))], val_holdout=0.0))
+    assert list(StepSampler(index, 4, 1, 0, 5, seed=3)) == list(
+        StepSampler(plain, 4, 1, 0, 5, seed=3)
+    )
+
+
+def test_val_source_without_val_split_is_named(toy_dataset):
+    cfg = DataConfig(
+        sources=[DataSource(str(toy_dataset))], val_sources=[DataSource(str(toy_dataset))]
+    )
+    with pytest.raises(DataError, match=r"--val .*no labelled object.*'val_\*'.*found none"):
+        build_index(cfg)
+
+
+def test_validation_list_is_the_same_for_every_seed(tiny_config, tmp_path):
+    """Two runs of one recipe with other seeds validate on the same images: the same hold-out
+    (a hash of the image alone), the same drawn list, the same visible vertices counted."""
+    from train.loop import train
+
+    runs = [
+        train(tiny_config(seed=s, optim__max_steps=1, checkpoint_every=0), tmp_path / f"r{s}",
+              progress=False)
+        for s in (0, 2)
+    ]  # fmt: skip
+    a, b = (r.val for r in runs)
+    assert a["n_vertices"] == b["n_vertices"] > 0 and a["n_images"] == b["n_images"] > 0
+    index = build_index(tiny_config(seed=2).data)
+    assert _val_refs(index)  # the hold-out is not empty on the toy set
+    assert validation_keys(index, 3) == validation_keys(build_index(tiny_config(seed=0).data), 3)

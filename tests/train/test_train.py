@@ -73,6 +73,16 @@ def test_two_steps_through_the_cli(toy_dataset, tmp_path):
     assert any(r["val_acc"] for r in rows)
 
 
+def test_same_seed_gives_identical_weights(toy_dataset, two_step_run, tmp_path):
+    """Stability: a second run of the same config and seed on this machine gives bit-identical
+    network weights, vertex memory and validation figures."""
+    again = train(make_tiny_config(toy_dataset), tmp_path / "run", progress=False)
+    first = two_step_run[1]
+    _same_state(first.model.state_dict(), again.model.state_dict())
+    _same_state(first.bank.state_dict(), again.bank.state_dict())
+    assert first.val == again.val
+
+
 @pytest.mark.slow  # 9 s
 def test_loss_decreases_over_30_steps(tiny_config, tmp_path):
     cfg = tiny_config(optim__max_steps=30, checkpoint_every=0)
