@@ -36,6 +36,9 @@ Exit codes (docs/design.md, "Command line"): 0 with a one-line OK summary; 1 wit
 listing every defect (a dataset that was read, and failed the check); 2 for bad input, with
 one line on stderr: DIR is not a folder, or holds neither dataset.json nor any
 <split>/<scene_id>/ folder (not a dataset at all), or a bad option.
+
+The report (`Defect`, `CheckReport`) is datasets.check_report's; what a generator chain
+recorded (approximate models, level bins), datasets.provenance's.
 """
 
 from __future__ import annotations
@@ -44,12 +47,13 @@ import argparse
 import re
 import sys
 from collections import Counter
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from datasets.check_report import CheckReport, Defect
+from datasets.provenance import generator_chain, parse_level_bins, recorded_level_bins
 from posecore import records
 from posecore.conventions import METRES_PER_BOP_UNIT
 from posecore.levels import DEFAULT_LEVEL_BINS, level_of
@@ -65,98 +69,6 @@ RATIO_TOL = 1e-3
 ROTATION_TOL = 1e-4
 VIEWPOINT_ROT_TOL = 1e-5  # radians
 VIEWPOINT_T_TOL = 1e-5  # relative to the distance
-
-
-def generator_chain(generator: Any) -> list[dict[str, Any]]:
-    """A dataset's generator and those of the datasets it derives from (`c2f augment` and
-    `c2f occlude` keep the input's generator under source.generator), nearest first."""
-    chain = []
-    while isinstance(generator, dict) and len(chain) < 16:
-        chain.append(generator)
-        source = generator.get("source")
-        generator = source.get("generator") if isinstance(source, dict) else None
-    return chain
-
-
-def parse_level_bins(value: Any) -> dict[int, tuple[float, float]]:
-    """Level bins {level: (lo, hi)} from recorded data (a {level: [lo, hi]} mapping or a list
-    indexed by level); ValueError when malformed."""
-    try:
-        items = value.items() if isinstance(value, dict) else enumerate(value)
-        return {int(k): (float(b[0]), float(b[1])) for k, b in items}
-    except (TypeError, ValueError, IndexError, KeyError):
-        raise ValueError(f"malformed level bins {value!r:.80}") from None
-
-
-def recorded_level_bins(generator: Any) -> Any:
-    """The level bins recorded nearest in a dataset's generator chain (unparsed), or None."""
-    recorded = [b for b in (_bins_in(g) for g in generator_chain(generator)) if b is not None]
-    return recorded[0] if recorded else None
-
-
-def _bins_in(generator: dict[str, Any]) -> Any:
-    """The level bins a generator recorded: generator.level_bins or the synth config's
-    config.occlusion.bins ({level: [lo, hi]}); None when it recorded none."""
-    if "level_bins" in generator:
-        return generator["level_bins"]
-    config = generator.get("config")
-    occlusion = config.get("occlusion") if isinstance(config, dict) else None
-    return occlusion.get("bins") if isinstance(occlusion, dict) else None
-
-
-@dataclass(frozen=True)
-class Defect:
-    """One problem of a dataset: the file (relative to the dataset root) and what is wrong."""
-
-    path: str
-    message: str
-
-    def __str__(self) -> str:
-        return f"{self.path}: {self.message}"
-
-
-@dataclass
-class CheckReport:
-    """The outcome of `run_check`: defects and what was looked at."""
-
-    root: str
-    defects: list[Defect] = field(default_factory=list)
-    splits: int = 0
-    scenes: int = 0
-    images: int = 0
-    objects: int = 0
-    labelled: int = 0
-    masks: int = 0
-    #: (kind "model IoU" | "cuboid coverage", score) per projected object.
-    projections: list[tuple[str, float]] = field(default_factory=list)
-    #: remarks on the dataset as a whole (e.g. "no amodal masks in this dataset"), not defects.
-    notes: list[str] = field(default_factory=list)
-
-    @property
-    def ok(self) -> bool:
-        return not self.defects
-
-    def format(self) -> str:
-        """The OK line, or the defect report (one defect per line)."""
-        if self.ok:
-            figures = []
-            for kind in ("model IoU", "cuboid coverage"):
-                s = [v for k, v in self.projections if k == kind]
-                if s:
-                    figures.append(
-                        f"labels vs masks: {kind} min {min(s):.3f}, median "
-                        f"{float(np.median(s)):.3f} over {len(s)} object(s)"
-                    )
-            tail = "; " + "; ".join(figures + self.notes) if figures or self.notes else ""
-            return (
-                f"c2f check {self.root}: OK ({self.splits} split(s), {self.scenes} scene(s), "
-                f"{self.images} image(s), {self.objects} object(s) of which {self.labelled} "
-                f"labelled, {self.masks} mask file(s){tail})"
-            )
-        lines = [f"c2f check {self.root}: {len(self.defects)} defect(s)"]
-        lines += [f"  {d}" for d in self.defects]
-        lines += [f"  note: {n}" for n in self.notes]
-        return "\n".join(lines)
 
 
 # A file named at the start of a RecordError message: up to an extension followed by the end,

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 import posecore
+from datasets.provenance import parse_level_bins, recorded_level_bins
 from posecore import records
 from posecore.imageops import LabelledImage
 from posecore.levels import DEFAULT_LEVEL_BINS
@@ -220,11 +221,9 @@ def c2f_or_default(obj: records.ObjectRecord, info: DatasetInfo) -> C2FInfo:
 
 def source_level_bins(info: DatasetInfo) -> dict[int, tuple[float, float]]:
     """The occlusion level bins of a dataset as c2f check reads them: the nearest recorded in
-    its generator chain (datasets.check.recorded_level_bins), else DEFAULT_LEVEL_BINS (also
+    its generator chain (datasets.provenance.recorded_level_bins), else DEFAULT_LEVEL_BINS (also
     for malformed ones, which check reports on the source). A derived dataset records the bins
     it used (write_header_last), so check reads its levels in the same bins."""
-    from datasets.check import parse_level_bins, recorded_level_bins
-
     value = recorded_level_bins(info.generator)
     if value is not None:
         try:

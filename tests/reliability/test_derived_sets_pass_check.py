@@ -17,8 +17,9 @@ from pathlib import Path
 import pytest
 
 from datasets import augment, occlude_2d
-from datasets.check import MIN_IOU, parse_level_bins, run_check
+from datasets.check import MIN_IOU, run_check
 from datasets.check import main as check_main
+from datasets.provenance import parse_level_bins
 from posecore import records
 from posecore.levels import level_of
 from testing import box_dataset as fx
