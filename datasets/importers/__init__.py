@@ -9,4 +9,12 @@ Importing this package imports no importer module: import what you use, e.g.
 `from datasets.importers.pascal3d import import_pascal3d`.
 """
 
-__all__ = ["bop", "cli", "common", "objectnet3d", "occluded_pascal3d", "pascal3d"]
+__all__ = [
+    "bop",
+    "cli",
+    "common",
+    "objectnet3d",
+    "occluded_pascal3d",
+    "pascal3d",
+    "pascal3d_record",
+]

@@ -48,7 +48,6 @@ from datasets.importers.common import (
 )
 from datasets.importers.pascal3d import (
     PASCAL3D_VIEWPORT,
-    AnnotationError,
     Context,
     Converted,
     Item,
@@ -62,6 +61,7 @@ from datasets.importers.pascal3d import (
     relative_name,
     unprefixed,
 )
+from datasets.importers.pascal3d_record import AnnotationError
 from posecore import records
 
 FOLDER_RE = re.compile(r"^(?P<cls>[a-z]+)FGL(?P<fg>\d)_BGL(?P<bg>\d)$")

@@ -21,12 +21,11 @@ from datasets.importers.common import DatasetImportError, read_off
 from datasets.importers.objectnet3d import import_objectnet3d
 from datasets.importers.occluded_pascal3d import import_occluded_pascal3d, load_occlusion_annotation
 from datasets.importers.pascal3d import (
-    AnnotationError,
     import_pascal3d,
-    load_record,
     pascal3d_intrinsics,
     viewpoint_from_annotation,
 )
+from datasets.importers.pascal3d_record import AnnotationError, load_record
 from posecore import camera, records, se3
 from posecore.cuboid import cuboid_bounds
 from posecore.pascal3d import project_pascal3d, to_cam_from_obj
