@@ -1,5 +1,6 @@
 """posecore, datasets, train, infer, testing and the bpy-free parts of synth import with bpy
-blocked, and the dependency directions of docs/design.md ("Layout and import rules") hold."""
+blocked, the dependency directions of docs/design.md ("Layout and import rules") hold, no
+modules import each other in a cycle, and no source file is over 800 lines."""
 
 import ast
 import pathlib
@@ -83,3 +84,115 @@ def test_dependencies_point_one_way():
             if "bpy" in _imported_top_levels(path) and "blender" not in path.parts:
                 bad.append(f"{path.relative_to(ROOT)} imports bpy outside synth/blender")
     assert not bad, "\n".join(bad)
+
+
+# ------------------------------------------------------------------ no cycles, no huge files
+
+#: modules whose imports must form no cycle (bench: scripts, but they may import each other)
+GRAPH_PACKAGES = (*PACKAGES, "bench")
+
+
+def _modules() -> dict[str, pathlib.Path]:
+    """Dotted module name -> file, for every .py of GRAPH_PACKAGES (a package by its
+    __init__.py)."""
+    mods = {}
+    for pkg in GRAPH_PACKAGES:
+        for path in (ROOT / pkg).rglob("*.py"):
+            parts = path.relative_to(ROOT).with_suffix("").parts
+            mods[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return mods
+
+
+def _import_graph() -> dict[str, set[str]]:
+    """module -> the modules of ours it imports, module-level and function-level alike (every
+    import statement in the file, read with ast; relative imports resolved). `from P import N`
+    points at the module P.N when there is one, else at P; `import A.B` at A.B. The implicit
+    imports of parent packages (running A/__init__.py before A.B) are not edges: a package's
+    __init__ that re-exports its modules is not a cycle."""
+    mods = _modules()
+    graph: dict[str, set[str]] = {}
+    for name, path in mods.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        deps = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                deps.update(a.name for a in node.names if a.name in mods)
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    up = package.split(".")[: len(package.split(".")) - (node.level - 1)]
+                    base = ".".join([*up, base] if base else up)
+                for a in node.names:
+                    if f"{base}.{a.name}" in mods:
+                        deps.add(f"{base}.{a.name}")
+                    elif base in mods:
+                        deps.add(base)
+        deps.discard(name)
+        graph[name] = deps
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                found.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return sorted(found)
+
+
+def test_the_cycle_finder_finds_cycles():
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}, "e": {"f"}, "f": set()}
+    assert _cycles(graph) == [["a", "b", "c"]]
+    assert _cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_import_cycles():
+    graph = _import_graph()
+    assert "synth.shapes.builder" in graph["synth.shapes"]  # the graph is not empty
+    bad = [
+        " <-> ".join(c) + "\n    " + "\n    ".join(f"{m} -> {sorted(graph[m] & set(c))}" for m in c)
+        for c in _cycles(graph)
+    ]
+    assert not bad, "import cycles:\n" + "\n".join(bad)
+
+
+#: the most lines a source file may have: split a longer one by responsibility
+MAX_LINES = 800
+SIZE_CHECKED = (*GRAPH_PACKAGES, "tests")
+
+
+def test_no_source_file_is_over_800_lines():
+    long = []
+    for pkg in SIZE_CHECKED:
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            n = len(path.read_text().splitlines())
+            if n > MAX_LINES:
+                long.append(f"{path.relative_to(ROOT)}: {n} lines")
+    assert not long, f"files over {MAX_LINES} lines:\n" + "\n".join(long)
