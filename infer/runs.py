@@ -31,6 +31,7 @@ import contextlib
 import fcntl
 import hashlib
 import json
+import math
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -70,8 +71,21 @@ def config_identity(config: Any) -> dict[str, Any]:
     """The InferConfig keys that change predictions, plain: all but cache_dir (the coarse
     caches are a pure function of mesh, grid and camera, loaded or computed alike) and
     calibration (a path; the file's content is `calibration_sha256` of the identity)."""
-    plain = to_plain(config)
+    plain = _finite_json(to_plain(config))
     return {k: v for k, v in plain.items() if k not in ("cache_dir", "calibration")}
+
+
+def _finite_json(obj: Any) -> Any:
+    """obj with each non-finite float as the string "inf", "-inf" or "nan": strict JSON (the
+    files refuse NaN and infinities), and still telling -inf (estimate.min_confidence's
+    "keep all") from every other value."""
+    if isinstance(obj, dict):
+        return {k: _finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_finite_json(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return str(obj)
+    return obj
 
 
 def run_identity(

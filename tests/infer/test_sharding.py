@@ -2,9 +2,11 @@
 run killed with SIGKILL and re-run gives the uninterrupted run's, and what does not belong
 together is refused (exit 2, one line naming the file, nothing written).
 
-The real 2-step checkpoint of tests/infer/conftest.py on its 4-image toy dataset, with the FAST
-grid. Predictions are compared as JSON, ignoring only each image's `time_s` (the seconds it
-took, the one field that differs between runs)."""
+The 2-step checkpoint of tests/infer/conftest.py on its 4-image toy dataset, with the FAST
+grid, its clutter set apart from the objects (`model`) so that the estimates survive and the
+predictions hold poses, scores and viewpoints to compare (the 2-step model's own estimates win
+no pixel and are all dropped). Predictions are compared as JSON, ignoring only each image's
+`time_s` (the seconds it took, the one field that differs between runs)."""
 
 from __future__ import annotations
 
@@ -29,14 +31,30 @@ from infer.merge import main as merge_main
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _argv(setup, out: Path, *args: str, checkpoint: Path | None = None, conf=None) -> list[str]:
+@pytest.fixture(scope="module")
+def model(setup, tmp_path_factory) -> tuple[Path, Path, Path]:
+    """(checkpoint, toy dataset, fast config): the 2-step checkpoint with every category's
+    clutter bank replaced by the unit vector opposite its mean vertex feature, so that object
+    hypotheses beat clutter on their pixels and the estimator keeps them (1-2 per image)."""
     ckpt, data, fast = setup
+    state = torch.load(ckpt, weights_only=True)
+    memory = state["memory"]
+    for key in [k for k in memory if k.endswith(".clutter")]:
+        away = -memory[key.replace(".clutter", ".vertex_features")].mean(0)
+        memory[key] = (away / away.norm()).expand_as(memory[key]).clone()
+    path = tmp_path_factory.mktemp("model") / "keen.pt"
+    torch.save(state, path)
+    return path, data, fast
+
+
+def _argv(model, out: Path, *args: str, checkpoint: Path | None = None, conf=None) -> list[str]:
+    ckpt, data, fast = model
     return ["--checkpoint", str(checkpoint or ckpt), "--input", str(data), "--out", str(out),
             "--config", str(conf or fast), "--quiet", *args]  # fmt: skip
 
 
-def _infer(setup, out: Path, *args: str, **kwargs) -> int:
-    return infer_main(_argv(setup, out, *args, **kwargs))
+def _infer(model, out: Path, *args: str, **kwargs) -> int:
+    return infer_main(_argv(model, out, *args, **kwargs))
 
 
 def _without_times(path: Path) -> dict:
@@ -48,59 +66,57 @@ def _without_times(path: Path) -> dict:
 
 
 @pytest.fixture(scope="module")
-def one_run(setup, tmp_path_factory) -> tuple[Path, Path]:
+def one_run(model, tmp_path_factory) -> tuple[Path, Path]:
     """(predictions, trace) of one uninterrupted, unsharded run over the 4 images."""
     folder = tmp_path_factory.mktemp("one_run")
     out, trace = folder / "pred.json", folder / "trace.json"
-    assert _infer(setup, out, "--trace", str(trace)) == 0
+    assert _infer(model, out, "--trace", str(trace)) == 0
     return out, trace
 
 
 @pytest.fixture(scope="module")
-def other_checkpoint(setup, tmp_path_factory) -> Path:
-    """A checkpoint of other bytes (the same weights, one step more): another model to the
-    run identity, which hashes the file."""
-    data = torch.load(setup[0], weights_only=True)
-    data["step"] += 1
-    path = tmp_path_factory.mktemp("other") / "other.pt"
-    torch.save(data, path)
-    return path
+def other_checkpoint(setup) -> Path:
+    """Another model: the 2-step checkpoint as trained (other clutter, other bytes)."""
+    return setup[0]
 
 
 @pytest.fixture(scope="module")
-def shards(setup, tmp_path_factory) -> tuple[Path, Path]:
+def shards(model, tmp_path_factory) -> tuple[tuple[Path, Path], tuple[Path, Path]]:
+    """((predictions, trace) of shard 0/2, the same of shard 1/2)."""
     folder = tmp_path_factory.mktemp("shards")
-    paths = folder / "s0.json", folder / "s1.json"
-    for i, p in enumerate(paths):
-        assert _infer(setup, p, "--shard", f"{i}/2") == 0
-    return paths
+    out = []
+    for i in range(2):
+        pred, trace = folder / f"s{i}.json", folder / f"t{i}.json"
+        assert _infer(model, pred, "--shard", f"{i}/2", "--trace", str(trace)) == 0
+        out.append((pred, trace))
+    return tuple(out)
 
 
-def test_two_shards_merged_equal_one_run(setup, one_run, shards, tmp_path, capsys):
-    pred, _ = one_run
-    s0, s1 = shards
-    # each shard holds its share of the images (i % 2 == I of the 4), and says so
-    for i, s in enumerate(shards):
+def test_two_shards_merged_equal_one_run(model, one_run, shards, tmp_path, capsys):
+    pred, trace = one_run
+    (s0, _), (s1, _) = shards
+    assert sum(len(im["objects"]) for im in json.loads(pred.read_text())["images"]) >= 4
+    # each shard holds its share of the images (i % 2 == I of the 4), and says so; its trace
+    # is the one run's of those images, hypothesis for hypothesis
+    one_trace = {im["im_id"]: im for im in json.loads(trace.read_text())["images"]}
+    for i, (s, t) in enumerate(shards):
         doc = json.loads(s.read_text())
         assert [im["im_id"] for im in doc["images"]] == [i, i + 2]
         assert doc["run"]["shard"] == [i, 2] and doc["run"]["in_shard"] == 2
         assert not runs.partial_path(s).exists()  # finished: no partial file left
+        assert json.loads(t.read_text())["images"] == [one_trace[i], one_trace[i + 2]]
     merged = tmp_path / "merged.json"
     assert merge_main([str(s1), str(s0), "--out", str(merged)]) == 0  # any order of inputs
     assert _without_times(merged) == _without_times(pred)
     assert json.loads(merged.read_text())["run"]["shard"] == [0, 1]
     # c2f eval reads the merged file, and scores it as the one run
     capsys.readouterr()
-    assert (
-        eval_main(["--pred", str(merged), "--gt", str(setup[1]), "--out", str(tmp_path / "a.json")])
-        == 0
-    )
-    assert (
-        eval_main(["--pred", str(pred), "--gt", str(setup[1]), "--out", str(tmp_path / "b.json")])
-        == 0
-    )
+    for p, name in ((merged, "a.json"), (pred, "b.json")):
+        argv = ["--pred", str(p), "--gt", str(model[1]), "--out", str(tmp_path / name)]
+        assert eval_main(argv) == 0
     a, b = (json.loads((tmp_path / n).read_text()) for n in ("a.json", "b.json"))
     assert a["overall"] == b["overall"] and a["per_category"] == b["per_category"]
+    assert a["overall"]["n"] == 4
 
 
 #: the python entry of `c2f infer`, blocking forever in its third image: by then two images are
@@ -121,11 +137,11 @@ sys.exit(main(sys.argv[1:]))
 
 
 def test_a_run_killed_with_sigkill_resumes_to_the_uninterrupted_predictions(
-    setup, one_run, tmp_path
+    model, one_run, tmp_path
 ):
     pred, trace = one_run
     out, out_trace = tmp_path / "pred.json", tmp_path / "trace.json"
-    argv = _argv(setup, out, "--trace", str(out_trace))
+    argv = _argv(model, out, "--trace", str(out_trace))
     partial = runs.partial_path(out)
     env = {**os.environ, "OMP_WAIT_POLICY": "PASSIVE"}
     proc = subprocess.Popen([sys.executable, "-c", _BLOCKING_INFER, *argv], cwd=ROOT, env=env,
@@ -166,9 +182,9 @@ def _one_line_refusal(capsys, *names: str) -> str:
 
 
 def test_merge_refuses_overlap_missing_shards_other_checkpoint_and_out_as_input(
-    setup, shards, other_checkpoint, tmp_path, capsys
+    model, shards, other_checkpoint, tmp_path, capsys
 ):
-    s0, s1 = shards
+    (s0, _), (s1, _) = shards
     out = tmp_path / "merged.json"
     capsys.readouterr()
     assert merge_main([str(s0), str(s1), str(s0), "--out", str(out)]) == 2
@@ -177,13 +193,13 @@ def test_merge_refuses_overlap_missing_shards_other_checkpoint_and_out_as_input(
     _one_line_refusal(capsys, str(s0), "missing shard(s) 1/2")
     # an unsharded run and a shard: another number of shards
     whole = tmp_path / "whole.json"
-    assert _infer(setup, whole) == 0
+    assert _infer(model, whole) == 0
     capsys.readouterr()
     assert merge_main([str(s0), str(whole), "--out", str(out)]) == 2
     _one_line_refusal(capsys, str(whole), "2 shards")
     # shard 1 made with another checkpoint: not the same run
     other1 = tmp_path / "other1.json"
-    assert _infer(setup, other1, "--shard", "1/2", checkpoint=other_checkpoint) == 0
+    assert _infer(model, other1, "--shard", "1/2", checkpoint=other_checkpoint) == 0
     capsys.readouterr()
     assert merge_main([str(s0), str(other1), "--out", str(out)]) == 2
     _one_line_refusal(capsys, str(other1), "another run", "checkpoint_sha256")
@@ -201,8 +217,8 @@ def test_merge_refuses_overlap_missing_shards_other_checkpoint_and_out_as_input(
     assert s0.read_bytes() == before
 
 
-def test_resume_refuses_another_checkpoint_config_or_shard(
-    setup, other_checkpoint, tmp_path, monkeypatch, capsys
+def test_resume_refuses_another_checkpoint_config_shard_or_a_running_twin(
+    model, other_checkpoint, tmp_path, monkeypatch, capsys
 ):
     """An interrupted run (Ctrl-C in its second image: exit 130, one image on disk), then the
     same --out with other arguments: exit 2 naming the partial file and what differs, the
@@ -221,57 +237,79 @@ def test_resume_refuses_another_checkpoint_config_or_shard(
 
     with monkeypatch.context() as m:
         m.setattr(infer.predictor.Predictor, "predict", interrupted)
-        assert _infer(setup, out) == 130
+        assert _infer(model, out) == 130
     assert partial.read_bytes().count(b"\n") == 2 and not out.exists()
     kept = partial.read_bytes()
     capsys.readouterr()
 
-    assert _infer(setup, out, checkpoint=other_checkpoint) == 2
+    assert _infer(model, out, checkpoint=other_checkpoint) == 2
     _one_line_refusal(capsys, str(partial), "checkpoint_sha256")
-    steps = json.loads(setup[2].read_text())
+    steps = json.loads(model[2].read_text())
     steps["refine"] = {**steps["refine"], "steps": 2}
     (tmp_path / "other.yaml").write_text(json.dumps(steps))
-    assert _infer(setup, out, conf=tmp_path / "other.yaml") == 2
+    assert _infer(model, out, conf=tmp_path / "other.yaml") == 2
     _one_line_refusal(capsys, str(partial), "config.refine.steps: 3 vs 2")
-    assert _infer(setup, out, "--shard", "0/2") == 2
+    assert _infer(model, out, "--shard", "0/2") == 2
     _one_line_refusal(capsys, str(partial), "shard")
-    assert _infer(setup, out, "--max-images", "3") == 2
+    assert _infer(model, out, "--max-images", "3") == 2
     _one_line_refusal(capsys, str(partial), "max_images")
+    # the same arguments while another process holds the file (its flock)
+    holder = runs.PartialWriter(partial, {}, len(kept))
+    try:
+        assert _infer(model, out) == 2
+        _one_line_refusal(capsys, str(partial), "another c2f infer")
+    finally:
+        holder.close()
     assert partial.read_bytes() == kept and not out.exists()
 
-    assert _infer(setup, out) == 0
+    assert _infer(model, out) == 0
     assert not partial.exists() and len(json.loads(out.read_text())["images"]) == 4
 
 
-def test_a_partial_file_damaged_before_its_last_line_is_bad_input(setup, tmp_path, capsys):
+def test_a_partial_file_damaged_before_its_last_line_is_bad_input(model, tmp_path, capsys):
     out = tmp_path / "pred.json"
     header = {"schema": runs.PARTIAL_SCHEMA, "run": {}, "trace": False}
     partial = runs.partial_path(out)
     partial.write_text(json.dumps(header) + "\n")
-    assert _infer(setup, out) == 2  # another run's (here: an empty identity)
+    assert _infer(model, out) == 2  # another run's (here: an empty identity)
     _one_line_refusal(capsys, str(partial), "other arguments")
     # this run's header (the identity a finished run of it records), then a line that is not
     # JSON and a whole line after it: damage, not a torn tail
-    assert _infer(setup, tmp_path / "all.json") == 0
+    assert _infer(model, tmp_path / "all.json") == 0
     run = json.loads((tmp_path / "all.json").read_text())["run"]
     run = {k: v for k, v in run.items() if k not in runs.SHARD_KEYS or k == "shard"}
     lines = [json.dumps({**header, "run": run}), "not json", json.dumps({"index": 0})]
     partial.write_text("\n".join(lines) + "\n")
     capsys.readouterr()
-    assert _infer(setup, out) == 2
+    assert _infer(model, out) == 2
     _one_line_refusal(capsys, str(partial), "line 2")
     assert not out.exists()
 
 
-def test_shard_and_device_arguments_are_checked(setup, tmp_path, capsys):
+def test_shard_and_device_arguments_are_checked(model, tmp_path, capsys):
     for bad in ("2/2", "1", "a/b", "-1/2"):
         with pytest.raises(SystemExit) as exc:
-            _infer(setup, tmp_path / "p.json", "--shard", bad)
+            _infer(model, tmp_path / "p.json", "--shard", bad)
         assert exc.value.code == 2
         assert "--shard" in capsys.readouterr().err
     if not torch.cuda.is_available():
-        assert _infer(setup, tmp_path / "p.json", "--device", "cuda:1") == 2
+        assert _infer(model, tmp_path / "p.json", "--device", "cuda:1") == 2
         _one_line_refusal(capsys, "--device", "cuda:1")
-    assert _infer(setup, tmp_path / "p.json", "--device", "tpu:0") == 2
+    assert _infer(model, tmp_path / "p.json", "--device", "tpu:0") == 2
     _one_line_refusal(capsys, "--device", "cuda:K")
     assert not any(tmp_path.iterdir())
+
+
+def test_the_identity_of_a_keep_all_config_is_strict_json():
+    """estimate.min_confidence -inf (keep every object, the reference) is a config the run
+    identity must tell apart, in files that refuse infinities: written as the string "-inf"."""
+    from infer.config import EstimateConfig, InferConfig
+
+    cfg = InferConfig(estimate=EstimateConfig(min_confidence=float("-inf")), cache_dir="/x")
+    ident = runs.config_identity(cfg)
+    assert ident["estimate"]["min_confidence"] == "-inf"
+    assert "cache_dir" not in ident and "calibration" not in ident
+    json.dumps(ident, allow_nan=False)
+    assert runs.differences(ident, runs.config_identity(InferConfig())) == [
+        "estimate.min_confidence: -inf vs 0.0"
+    ]
