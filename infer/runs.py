@@ -5,7 +5,8 @@ as they are made (resume after a kill), and its shard of the images (`--shard I/
 Identity (`run_identity`, written as `run` into the partial file and the predictions):
 
     {shard [I, N], images {count, sha256}, checkpoint_sha256, calibration_sha256 | null,
-     config (the resolved InferConfig but cache_dir and calibration), options {init,
+     config (the resolved InferConfig but cache_dir and calibration; non-finite numbers as
+     "inf", "-inf", "nan"), options {init,
      boxes_sha256, K, fov, split, max_images}}
 
 and, in a finished predictions file, `in_shard` (this shard's images) and `failed` (those of
@@ -128,8 +129,8 @@ def _short(v: Any) -> str:
 def consistency_differences(a: dict[str, Any], b: dict[str, Any]) -> list[str]:
     """`differences` of two identities but their shard keys: what makes two shards' images
     not the one run's."""
-    strip = lambda r: {k: v for k, v in r.items() if k not in SHARD_KEYS}  # noqa: E731
-    return differences(strip(a), strip(b))
+    a, b = ({k: v for k, v in r.items() if k not in SHARD_KEYS} for r in (a, b))
+    return differences(a, b)
 
 
 class PartialError(ValueError):
