@@ -3,7 +3,7 @@
 
 A module of its own so that the commands share them without importing each other (infer.cli
 imports infer.predictor, which imports infer.calibration; infer.calibrate imports the predictor
-too): the infer modules import one another without a cycle (tests/infer/test_imports.py).
+too): the infer modules import one another without a cycle (tests/test_import_boundaries.py).
 """
 
 from __future__ import annotations
