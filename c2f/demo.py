@@ -36,6 +36,8 @@ import sys
 import time
 from pathlib import Path
 
+from posecore.outputs import check_output_dir
+
 ROOT = Path(__file__).resolve().parents[1]
 LEVELS = (0, 1, 2, 3)
 #: The demo's training recipe: cpu.yaml with the transfer augmentations and a frozen ImageNet
@@ -91,6 +93,10 @@ def check_args(args: argparse.Namespace) -> None:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise DemoInputError(f"--out: expected a folder, got the file {out}")
+    try:
+        check_output_dir(out, "--out")
+    except ValueError as exc:
+        raise DemoInputError(str(exc)) from None
 
 
 class Stages:

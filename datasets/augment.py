@@ -79,6 +79,7 @@ from datasets.derive import (
     occluder_pixels,
     parse_pair,
     read_image,
+    refuse_overlaps,
     resolve_splits,
     run_command,
     seed_for,
@@ -500,6 +501,8 @@ def _augment(args: argparse.Namespace) -> AugmentSummary:
     )
     cfg.validate()
     check_input_dataset(args.src)
+    read = [("--in", args.src), ("--textures", args.textures)]
+    refuse_overlaps([("--out", args.out)], datasets=read)
     try:
         textures = (
             TextureSource.from_path(args.textures) if args.textures else TextureSource.builtin()

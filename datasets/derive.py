@@ -23,7 +23,7 @@ import numpy as np
 
 import posecore
 from datasets.provenance import parse_level_bins, recorded_level_bins
-from posecore import records
+from posecore import outputs, records
 from posecore.imageops import LabelledImage
 from posecore.levels import DEFAULT_LEVEL_BINS
 from posecore.records import C2FInfo, DatasetInfo, FrameRecord
@@ -110,16 +110,32 @@ def resolve_splits(root: str | os.PathLike, requested: list[str] | None) -> list
     return list(requested)
 
 
-def check_output(src: Path, out: Path, overwrite: bool) -> None:
-    """Refuse an output inside the input (or the reverse) and a non-empty output folder
-    unless `overwrite` (then its scene folders are replaced one by one)."""
-    src_r, out_r = src.resolve(), out.resolve()
-    if out_r == src_r or src_r in out_r.parents or out_r in src_r.parents:
-        raise InputError(f"--out: {out} overlaps the input dataset {src}")
+def check_output(
+    src: Path, out: Path, overwrite: bool, inputs: outputs.Paths = (), datasets: outputs.Paths = ()
+) -> None:
+    """Refuse an output inside the input (or the reverse, or inside another folder read:
+    `datasets`, or a file read: `inputs`; posecore.outputs), an output that cannot be written,
+    and a non-empty output folder unless `overwrite` (then its scene folders are replaced one
+    by one)."""
+    refuse_overlaps([("--out", out)], inputs, [("--in", src), *datasets])
     if out.exists() and not out.is_dir():
         raise InputError(f"--out: {out} exists and is not a folder")
     if out.is_dir() and any(out.iterdir()) and not overwrite:
         raise InputError(f"--out: {out} is not empty (pass --overwrite to write over it)")
+    try:
+        outputs.check_output_dir(out, "--out")
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+
+
+def refuse_overlaps(
+    outs: outputs.Paths, inputs: outputs.Paths = (), datasets: outputs.Paths = ()
+) -> None:
+    """posecore.outputs.check_overlaps, its refusal an InputError (bad input, exit 2)."""
+    try:
+        outputs.check_overlaps(outs, inputs, datasets)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
 
 
 def parse_pair(text: str, arg: str, positive: bool = True) -> tuple[float, float]:

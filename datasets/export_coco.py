@@ -39,8 +39,15 @@ from typing import Any
 import numpy as np
 
 import posecore
-from datasets.derive import InputError, check_input_dataset, list_splits, run_command
+from datasets.derive import (
+    InputError,
+    check_input_dataset,
+    list_splits,
+    refuse_overlaps,
+    run_command,
+)
 from posecore import records
+from posecore.outputs import check_output_file
 from posecore.records import DatasetInfo, RecordError
 
 #: The roles an object can have (scene_gt_c2f.json), all exported by default.
@@ -264,6 +271,11 @@ def export_coco(
     info = check_input_dataset(root, "DIR")
     if out.is_dir():
         raise InputError(f"--out: {out} is a folder (expected a .json file name)")
+    refuse_overlaps([("--out", out)], datasets=[("DIR", root)])
+    try:
+        check_output_file(out, "--out")
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
     present = list_splits(root)
     if splits:
         missing = [s for s in splits if s not in present]

@@ -627,7 +627,7 @@ def run(
     cfg.validate()
     info = check_input_dataset(src)
     splits = resolve_splits(src, cfg.splits)
-    check_output(src, out, overwrite)
+    check_output(src, out, overwrite, datasets=[("--occluders", occluders)])
     try:
         cuts: _LazyCutouts = (
             FolderCutouts(occluders, cfg.min_cutout_pixels)

@@ -127,13 +127,15 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         from infer.config import load_infer_config
-        from infer.paths import check_output_file
+        from infer.paths import check_output_file, check_overlaps
 
         if args.max_images is not None and args.max_images < 1:
             raise ValueError(f"--max-images: expected an integer >= 1, got {args.max_images}")
         check_device(args.device)
         out = Path(args.out) if args.out else default_path(args.checkpoint)
         check_output_file(out, "--out")
+        ins = [("--checkpoint", args.checkpoint), ("--config", args.config)]
+        check_overlaps([("--out", out)], ins, [("--data", args.data)])
         info = records.read_dataset_info(args.data)
         items = list(iter_inputs(Path(args.data), args.split))
         if args.max_images:

@@ -49,7 +49,7 @@ from infer.args import add_device_argument, check_device, iter_inputs, parse_sha
 from infer.config import InferConfig, load_infer_config
 from infer.estimate import NULL_TRACE, Trace
 from infer.intrinsics import DEFAULT_FOV_DEG, check_fov, parse_K, photo_intrinsics
-from infer.paths import check_output_dir, check_output_file
+from infer.paths import check_output_dir, check_output_file, check_overlaps
 from posecore import pascal3d, records
 from posecore.records import RecordError
 
@@ -100,6 +100,14 @@ def _prepare(args) -> tuple[InferConfig, list, records.DatasetInfo | None, dict 
             check_output_file(value, flag)
     if args.viz is not None:
         check_output_dir(args.viz, "--viz")
+    inp = Path(args.input)
+    check_overlaps(
+        [("--out", args.out), ("--out", runs.partial_path(args.out)), ("--trace", args.trace),
+         ("--bop-csv", args.bop_csv), ("--viz", args.viz)],
+        [("--checkpoint", args.checkpoint), ("--boxes", args.boxes), ("--config", args.config),
+         ("--input", None if inp.is_dir() else inp)],
+        [("--input", inp if inp.is_dir() else None)],
+    )  # fmt: skip
     if args.max_images is not None and args.max_images < 1:
         raise ValueError(f"--max-images: expected an integer >= 1, got {args.max_images}")
     check_device(args.device)

@@ -78,7 +78,7 @@ from pathlib import Path
 import numpy as np
 
 from infer import predictions as preds
-from infer.paths import check_output_file
+from infer.paths import check_output_file, check_overlaps
 from posecore import metrics, records
 from posecore.cuboid import add_keypoints, diagonal
 
@@ -581,8 +581,12 @@ def main(argv: list[str] | None = None) -> int:
         add_threshold = parse_add_threshold(args.add_threshold)
         if args.out:
             out = Path(args.out)
-            for path in (out, out.with_suffix(".md"), out.with_suffix(".png")):
+            written = [out, out.with_suffix(".md"), out.with_suffix(".png")]
+            for path in written:
                 check_output_file(path, "--out")
+            check_overlaps([("--out", p) for p in written],
+                           [("--pred", args.pred), ("--trace", args.trace)],
+                           [("--gt", args.gt)])  # fmt: skip
         result = evaluate(args.pred, args.gt, args.split, args.rot_threshold, add_threshold)
         if args.trace:
             from infer import trace

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from infer.paths import check_output_file
+from infer.paths import check_output_file, check_overlaps
 from infer.refine import ImageScores, render_and_compare_loss
 from posecore import pascal3d, records
 from posecore.diff import transform_points
@@ -95,6 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         check_output_file(args.out, "--out", (".png", ".pdf", ".svg"))
+        check_overlaps([("--out", args.out)], [("--checkpoint", args.checkpoint)],
+                       [("--input", args.input)])  # fmt: skip
         where = f"{args.split}/{args.scene}"
         scene = records.scene_dir(args.input, args.split, args.scene)
         if not scene.is_dir():

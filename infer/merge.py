@@ -21,14 +21,13 @@ be written.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 from typing import Any
 
 from infer import predictions as preds
 from infer import runs
-from infer.paths import check_output_file
+from infer.paths import check_output_file, check_overlaps
 from posecore import records
 from posecore.records import RecordError
 
@@ -119,11 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     paths = [Path(p) for p in args.pred]
     try:
         out = check_output_file(args.out, "--out")
-        for p in paths:
-            if os.path.abspath(p) == os.path.abspath(out) or (
-                out.exists() and p.exists() and os.path.samefile(p, out)
-            ):
-                raise ValueError(f"--out: {out} is also an input ({p}); name a new file")
+        check_overlaps([("--out", out)], [("PRED", p) for p in paths])
         doc = merge(paths)
     except (ValueError, OSError) as exc:  # RecordError too
         print(f"c2f merge: {exc}", file=sys.stderr)

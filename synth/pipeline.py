@@ -36,6 +36,7 @@ from pathlib import Path
 
 from posecore import records
 from posecore.cuboid import cuboid_bounds
+from posecore.outputs import check_output_dir
 from posecore.records import CategoryInfo, DatasetInfo, ModelInfo
 from synth.config import SynthConfig, recorded_config, to_plain
 from synth.obj_ids import SCALED_OBJ_ID_BASE
@@ -456,6 +457,7 @@ def prepare_out(out: Path, cfg: SynthConfig, pool: ModelPool, base_seed: int, sp
     """
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out: {out} is a file, expected a dataset folder")
+    check_output_dir(out, "--out")
     if (out / "dataset.json").is_file():
         _check_synth_dataset(out)
         write_header(out, cfg, pool, base_seed, split)

@@ -24,6 +24,7 @@ import warnings
 from pathlib import Path
 from types import CodeType, TracebackType
 
+from posecore.outputs import check_output_dir, check_overlaps
 from train.config import (
     DEVICES,
     ConfigError,
@@ -255,6 +256,20 @@ def _failed(out: str, exc: BaseException) -> int:
     return FAILED_RUN_EXIT
 
 
+def _check_out(cfg: TrainConfig, out: Path) -> None:
+    """--out can be written and is neither inside nor around a dataset read, nor the
+    --pretrained file (posecore.outputs); ConfigError (bad input) if not."""
+    pre = cfg.model.pretrained
+    inputs = [("--pretrained", pre)] if pre not in (None, "", "imagenet", "none") else []
+    datasets = [("--data", s.path) for s in cfg.data.sources]
+    datasets += [("--val", s.path) for s in cfg.data.val_sources]
+    try:
+        check_overlaps([("--out", out)], inputs, datasets)
+        check_output_dir(out, "--out")
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of `c2f train`; returns the exit code (0 done, 2 bad input, 1 failed)."""
     passive_openmp()
@@ -278,6 +293,7 @@ def main(argv: list[str] | None = None) -> int:
         out = Path(args.out)
         if out.exists() and not out.is_dir():
             raise ConfigError(f"--out: expected a run folder, got the file {out}")
+        _check_out(cfg, out)
         check_device(cfg.device)
         check_pretrained(cfg, resume=args.resume)
     except (ConfigError, CheckpointError, DataError) as exc:

@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from datasets.importers.common import DatasetImportError, ImportSummary, logger
+from posecore.outputs import check_output_dir, check_overlaps
 
 
 def _names(text: str) -> list[str]:
@@ -155,6 +156,23 @@ def run(args: argparse.Namespace) -> ImportSummary:
     )
 
 
+def _check_paths(args: argparse.Namespace) -> None:
+    """--out can be written (it and the folder it is staged in, beside it) and is none of the
+    source folders, nor inside or around one (posecore.outputs); DatasetImportError if not."""
+    out = Path(args.out)
+    sources = [(f"--{k.replace('_', '-')}", getattr(args, k, None))
+               for k in ("root", "pascal3d_root", "models_dir")]  # fmt: skip
+    try:
+        check_overlaps([("--out", out)], datasets=sources)
+        if out.is_dir():  # the staging folder and the final rename are beside it
+            check_output_dir(out, "--out")
+            check_output_dir(out.absolute().parent, "--out")
+        elif not out.exists():
+            check_output_dir(out, "--out")
+    except ValueError as exc:
+        raise DatasetImportError(str(exc)) from None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of `c2f import`; returns the exit code (0 done, 2 bad input, 1 failed)."""
     try:
@@ -166,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     propagate = logger.propagate
     logger.propagate = False  # our handler prints them; no second copy via the root logger
     try:
+        _check_paths(args)
         summary = run(args)
     except DatasetImportError as exc:
         print(f"c2f import {args.source}: error: {' '.join(str(exc).split())}", file=sys.stderr)

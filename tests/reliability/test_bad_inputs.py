@@ -356,7 +356,7 @@ CASES = [
     case("infer-input-without-images", INFER + " --input {W}/noimages", 2,
          r"--input: no images .* in \S*noimages"),
     case("infer-device-gpu7", INFER + " --input {DS} --device gpu7", 2,
-         r"--device: expected cpu, cuda or cuda:N, got 'gpu7'", P_JSON),
+         r"--device: expected cpu, cuda or cuda:[NK], got 'gpu7'", P_JSON),
     case("infer-truncated-checkpoint", INFER + " --input {DS}", 2, TRUNC, P_JSON),
     case("infer-malicious-checkpoint", INFER.replace("trunc.pt", "evil.pt") + " --input {DS}",
          2, rf"evil\.pt: {CKPT} \({EVIL}", P_JSON),
@@ -424,7 +424,7 @@ CASES = [
     case("calibrate-not-a-dataset", "calibrate --checkpoint {RUN}/checkpoints/last.pt --data "
          "{W}/noimages --out {C}/c.json", 2, r"noimages/dataset\.json: file not found", C_JSON),
     case("calibrate-device-gpu7", CALIB + " --checkpoint {RUN}/checkpoints/last.pt --device gpu7",
-         2, r"--device: expected cpu, cuda or cuda:N, got 'gpu7'", C_JSON),
+         2, r"--device: expected cpu, cuda or cuda:[NK], got 'gpu7'", C_JSON),
     case("calibrate-max-images-zero", CALIB + " --checkpoint {RUN}/checkpoints/last.pt "
          "--max-images 0", 2, r"--max-images: expected an integer >= 1, got 0", C_JSON),
     case("calibrate-out-is-a-folder", "calibrate --checkpoint {RUN}/checkpoints/last.pt --data "
