@@ -10,6 +10,7 @@ cam_t_m2c is in BOP millimetres like scene_gt.json; in memory poses are metres.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -100,41 +101,116 @@ def write(
     records.atomic_write_json(path, to_json(images, checkpoint, categories))
 
 
+def _is_number(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool)
+
+
+def _is_int(x: Any) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _check_image(record: Any, where: str) -> None:
+    """Every field of one `images` entry (module docstring), or RecordError naming it. The
+    pose entries need only be numbers here: whether they make a pose is c2f eval's check
+    (infer.evaluate.check_poses), which names the image."""
+    if not isinstance(record, dict):
+        raise RecordError(f"{where}: expected an object, got {type(record).__name__}")
+    for key in ("split", "scene_id", "im_id", "objects"):
+        if key not in record:
+            raise RecordError(f"{where}.{key}: missing field")
+    if not isinstance(record["split"], str) or not record["split"]:
+        raise RecordError(f"{where}.split: expected a split name, got {record['split']!r:.60}")
+    for key in ("scene_id", "im_id"):
+        v = record[key]
+        if not _is_int(v) or v < 0:
+            raise RecordError(f"{where}.{key}: expected an integer >= 0, got {v!r:.60}")
+    if not isinstance(record.get("path", ""), str):
+        raise RecordError(f"{where}.path: expected a string, got {record['path']!r:.60}")
+    t = record.get("time_s", 0.0)
+    if not _is_number(t) or not math.isfinite(t) or t < 0:
+        raise RecordError(f"{where}.time_s: expected a finite number >= 0, got {t!r:.60}")
+    objects = record["objects"]
+    if not isinstance(objects, list):
+        raise RecordError(f"{where}.objects: expected a list, got {type(objects).__name__}")
+    for j, o in enumerate(objects):
+        w = f"{where}.objects[{j}]"
+        if not isinstance(o, dict):
+            raise RecordError(f"{w}: expected an object, got {type(o).__name__}")
+        for key in ("category", "score", "cam_R_m2c", "cam_t_m2c"):
+            if key not in o:
+                raise RecordError(f"{w}.{key}: missing field")
+        if not isinstance(o["category"], str) or not o["category"]:
+            raise RecordError(f"{w}.category: expected a name, got {o['category']!r:.60}")
+        score = o["score"]
+        if not _is_number(score) or not math.isfinite(score):
+            raise RecordError(f"{w}.score: expected a finite number, got {score!r:.60}")
+        for key, n in (("cam_R_m2c", 9), ("cam_t_m2c", 3)):
+            v = o[key]
+            if not isinstance(v, list) or len(v) != n or not all(_is_number(x) for x in v):
+                raise RecordError(f"{w}.{key}: expected {n} numbers, got {v!r:.80}")
+        prob = o.get("probability")
+        if prob is not None and (not _is_number(prob) or not 0 <= prob <= 1):
+            raise RecordError(f"{w}.probability: expected a number in [0, 1], got {prob!r:.60}")
+        vp = o.get("viewpoint")
+        if vp is not None and not isinstance(vp, dict):
+            raise RecordError(f"{w}.viewpoint: expected an object or null, got {vp!r:.60}")
+
+
 def image_from_record(record: Any, where: str) -> ImagePrediction:
     """The ImagePrediction of one `images` entry (cam_t_m2c mm -> metres); RecordError naming
-    `where` when it is malformed."""
-    try:
-        objs = []
-        for o in record["objects"]:
-            R = np.asarray(o["cam_R_m2c"], float).reshape(3, 3)
-            t = np.asarray(o["cam_t_m2c"], float).reshape(3) * METRES_PER_BOP_UNIT
-            T = np.eye(4)
-            T[:3, :3], T[:3, 3] = R, t
-            prob = o.get("probability")
-            objs.append(PredictedObject(str(o["category"]), float(o["score"]), T,
-                                        o.get("viewpoint"),
-                                        None if prob is None else float(prob)))  # fmt: skip
-        return ImagePrediction(
-            str(record["split"]), int(record["scene_id"]), int(record["im_id"]),
-            str(record.get("path", "")), float(record.get("time_s", 0.0)), objs,
-        )  # fmt: skip
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
-        raise RecordError(f"{where}: malformed prediction ({exc!r})") from None
+    `where` and the field when it is malformed."""
+    _check_image(record, where)
+    objs = []
+    for o in record["objects"]:
+        R = np.asarray(o["cam_R_m2c"], float).reshape(3, 3)
+        t = np.asarray(o["cam_t_m2c"], float).reshape(3) * METRES_PER_BOP_UNIT
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, t
+        prob = o.get("probability")
+        objs.append(PredictedObject(o["category"], float(o["score"]), T, o.get("viewpoint"),
+                                    None if prob is None else float(prob)))  # fmt: skip
+    return ImagePrediction(
+        record["split"], record["scene_id"], record["im_id"], record.get("path", ""),
+        float(record.get("time_s", 0.0)), objs,
+    )  # fmt: skip
 
 
 def read(path: str | Path) -> tuple[list[ImagePrediction], str, list[str] | None]:
     """Read and validate a predictions JSON: (images, checkpoint, the model's categories or
-    None); RecordError names the field at fault."""
+    None). Every field is checked (the top level, each image and object, an image given twice);
+    RecordError names the file and the field at fault."""
     data = records.read_json(path)
     w = str(path)
-    if not isinstance(data, dict) or data.get("schema_version") != SCHEMA_VERSION:
-        got = data.get("schema_version") if isinstance(data, dict) else type(data).__name__
+    if not isinstance(data, dict):
+        raise RecordError(f"{w}: expected a JSON object at the top, got {type(data).__name__}")
+    if data.get("schema_version") != SCHEMA_VERSION:
+        got = data.get("schema_version")
         raise RecordError(f"{w}.schema_version: expected {SCHEMA_VERSION}, got {got!r}")
-    images = [
-        image_from_record(im, f"{w}.images[{i}]") for i, im in enumerate(data.get("images", []))
-    ]
+    if "images" not in data:
+        raise RecordError(f"{w}.images: missing field")
+    if not isinstance(data["images"], list):
+        raise RecordError(f"{w}.images: expected a list, got {type(data['images']).__name__}")
+    checkpoint = data.get("checkpoint", "")
+    if not isinstance(checkpoint, str):
+        raise RecordError(f"{w}.checkpoint: expected a string, got {checkpoint!r:.60}")
     cats = data.get("categories")
-    return images, str(data.get("checkpoint", "")), None if cats is None else list(cats)
+    if cats is not None and (
+        not isinstance(cats, list) or not all(isinstance(c, str) and c for c in cats)
+    ):
+        raise RecordError(f"{w}.categories: expected a list of names, got {cats!r:.80}")
+    if data.get("run") is not None and not isinstance(data["run"], dict):
+        raise RecordError(f"{w}.run: expected an object, got {type(data['run']).__name__}")
+    images, seen = [], {}
+    for i, im in enumerate(data["images"]):
+        images.append(image_from_record(im, f"{w}.images[{i}]"))
+        key = image_key(im)
+        if key in seen:
+            raise RecordError(
+                f"{w}.images[{i}]: image {key[0]}/{key[1]}/{key[2]} (split/scene_id/im_id) is "
+                f"also images[{seen[key]}]"
+            )
+        seen[key] = i
+    return images, checkpoint, None if cats is None else list(cats)
 
 
 def write_bop_csv(

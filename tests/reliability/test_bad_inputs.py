@@ -399,7 +399,7 @@ CASES = [
     case("eval-truncated-json", EVAL + " --pred {W}/pred/cut.json", 2,
          r"cut\.json: invalid JSON at line 1", M_JSON),
     case("eval-no-objects", EVAL + " --pred {W}/pred/no_objects.json", 2,
-         r"no_objects\.json\.images\[0\]: malformed prediction \(KeyError\('objects'\)\)"),
+         r"no_objects\.json\.images\[0\]\.scene_id: missing field"),
     case("eval-schema", EVAL + " --pred {W}/pred/schema.json", 2,
          r"schema\.json\.schema_version: expected 1, got 7", M_JSON),
     case("eval-missing-pred", EVAL + " --pred {W}/pred/nope.json", 2,

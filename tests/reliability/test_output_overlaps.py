@@ -101,4 +101,6 @@ def test_check_overlaps_known_answers(tmp_path):
         with pytest.raises(ValueError, match=r"also an input \(--in\)"):
             check_overlaps([("--out", tmp_path / out)], [("--in", tmp_path / "a.json")])
     with pytest.raises(ValueError, match="inside the dataset --gt"):
-        check_overlaps([("--out", tmp_path / "ds" / "sub" / "x")], datasets=[("--gt", tmp_path / "ds")])
+        check_overlaps(
+            [("--out", tmp_path / "ds" / "sub" / "x")], datasets=[("--gt", tmp_path / "ds")]
+        )
