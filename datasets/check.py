@@ -47,6 +47,7 @@ import argparse
 import re
 import sys
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -132,6 +133,16 @@ class _Checker:
         else:
             self.defect(fallback, msg)
 
+    def _guarded(self, check: Callable[[], None], where: Path) -> None:
+        """Run one check; an error no reader foresaw (a value of a type or range nothing
+        validates) is a defect of `where`, never a traceback of `c2f check`."""
+        try:
+            check()
+        except RecordError as exc:
+            self.record_error(exc, where)
+        except Exception as exc:  # noqa: BLE001 - the rule: no input makes check raise
+            self.defect(where, f"unreadable ({type(exc).__name__}: {' '.join(str(exc).split())})")
+
     # ------------------------------------------------------------------ dataset level
 
     def run(self, show_progress: bool) -> CheckReport:
@@ -154,7 +165,7 @@ class _Checker:
             self.min_iou = MIN_IOU_APPROXIMATE if approximate else MIN_IOU
         if approximate:
             self.min_coverage = MIN_CUBOID_COVERAGE_APPROXIMATE
-        self._check_models()
+        self._guarded(self._check_models, self.root / "models")
         scenes = []
         for split in sorted(p for p in self.root.iterdir() if p.is_dir()):
             if split.name == "models" or split.name.startswith("."):
@@ -169,7 +180,7 @@ class _Checker:
 
         bar = tqdm(scenes, desc="c2f check", unit="scene", disable=None if show_progress else True)
         for scene in bar:
-            self._check_scene(scene)
+            self._guarded(lambda scene=scene: self._check_scene(scene), scene)
         self._note_optional_files()
         return self.report
 

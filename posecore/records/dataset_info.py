@@ -30,6 +30,11 @@ __all__ = [
 
 
 SCHEMA_VERSION = 1
+#: dataset.json `length_unit`s (docs/design.md, Conventions)
+LENGTH_UNITS = ("m", "pascal3d_cad_unit", "objectnet3d_cad_unit")
+#: the largest |cuboid bound| a category may have, in its length unit (a 10 km object in metres)
+MAX_CUBOID_EXTENT = 1e4
+AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
 
 
 @dataclass
@@ -150,38 +155,76 @@ def write_dataset_info(root: str | os.PathLike, info: DatasetInfo) -> None:
     atomic_write_json(Path(root) / "dataset.json", data)
 
 
+def _category(c: Any, cw: str) -> CategoryInfo:
+    """One `categories` entry, its semantics checked: finite bounds, lower < upper on every
+    axis, each within MAX_CUBOID_EXTENT; known axes (up and front on different axes); a
+    symmetry of SYMMETRIES. RecordError naming the field."""
+    lo = _numbers(c, "cuboid_lower", cw, 3)
+    hi = _numbers(c, "cuboid_upper", cw, 3)
+    if not np.all(lo < hi):
+        raise RecordError(
+            f"{cw}: expected cuboid_lower < cuboid_upper on every axis, got {lo.tolist()} and "
+            f"{hi.tolist()}"
+        )
+    if np.abs(np.concatenate([lo, hi])).max() > MAX_CUBOID_EXTENT:
+        raise RecordError(
+            f"{cw}: expected cuboid bounds within +-{MAX_CUBOID_EXTENT:g} length units, got "
+            f"{lo.tolist()} and {hi.tolist()}"
+        )
+    axes = {}
+    for key, default in (("up_axis", "+z"), ("front_axis", "-y")):
+        axes[key] = c.get(key, default)
+        if axes[key] not in AXES:
+            raise RecordError(f"{cw}.{key}: expected one of {list(AXES)}, got {axes[key]!r:.40}")
+    if axes["up_axis"][1] == axes["front_axis"][1]:
+        raise RecordError(f"{cw}: up_axis {axes['up_axis']} and front_axis "
+                          f"{axes['front_axis']} are one axis")  # fmt: skip
+    sym = c.get("symmetry", "none")
+    if sym not in SYMMETRIES:
+        raise RecordError(f"{cw}.symmetry: expected one of {SYMMETRIES}, got {sym!r:.40}")
+    return CategoryInfo(lo.tolist(), hi.tolist(), axes["up_axis"], axes["front_axis"], sym)
+
+
 def read_dataset_info(root: str | os.PathLike) -> DatasetInfo:
-    """Read and validate DATASET/dataset.json."""
+    """Read and validate DATASET/dataset.json: every field's type, and its semantics (a known
+    length unit, ordered finite cuboid bounds of a sane size, known axes, obj_ids >= 1, an
+    object wherever one nests); RecordError naming the file and field."""
     path = Path(root) / "dataset.json"
     data = read_json(path)
     w = str(path)
     version = _field(data, "schema_version", w, int)
     if version != SCHEMA_VERSION:
         raise RecordError(f"{w}.schema_version: expected {SCHEMA_VERSION}, got {version}")
-    cats = {}
-    for name, c in _field(data, "categories", w, dict).items():
-        cw = f"{w}.categories.{name}"
-        cats[name] = CategoryInfo(
-            cuboid_lower=_numbers(c, "cuboid_lower", cw, 3).tolist(),
-            cuboid_upper=_numbers(c, "cuboid_upper", cw, 3).tolist(),
-            up_axis=c.get("up_axis", "+z"),
-            front_axis=c.get("front_axis", "-y"),
-            symmetry=c.get("symmetry", "none"),
+    unit = _field(data, "length_unit", w, str)
+    if unit not in LENGTH_UNITS:
+        raise RecordError(
+            f"{w}.length_unit: expected one of {list(LENGTH_UNITS)}, got {unit!r:.40}"
         )
-        if cats[name].symmetry not in SYMMETRIES:
-            sym = cats[name].symmetry
-            raise RecordError(f"{cw}.symmetry: expected one of {SYMMETRIES}, got {sym!r:.40}")
+    name = _field(data, "name", w, str)
+    if not name.strip():
+        raise RecordError(f"{w}.name: expected a non-empty name")
+    generator = data.get("generator", {})
+    if not isinstance(generator, dict):
+        raise RecordError(f"{w}.generator: expected an object, got {type(generator).__name__}")
+    cats = {}
+    for cname, c in _field(data, "categories", w, dict).items():
+        cw = f"{w}.categories.{cname}"
+        if not cname.strip():
+            raise RecordError(f"{cw}: expected a non-empty category name")
+        cats[cname] = _category(c, cw)
     models = {}
     for key, m in _field(data, "models", w, dict).items():
         mw = f"{w}.models.{key}"
-        try:
-            obj_id = int(key)
-        except ValueError:
-            raise RecordError(f"{mw}: expected an integer obj_id key") from None
+        if not key.isdigit() or int(key) < 1:
+            raise RecordError(f"{mw}: expected an integer obj_id >= 1 as the key, got {key!r:.40}")
+        obj_id = int(key)
         cat = _field(m, "category", mw, str)
         if cat not in cats:
             raise RecordError(f"{mw}.category: {cat!r} is not in categories {sorted(cats)}")
-        models[obj_id] = ModelInfo(cat, str(m.get("instance", "")))
+        instance = m.get("instance", "")
+        if not isinstance(instance, str):
+            raise RecordError(f"{mw}.instance: expected a string, got {instance!r:.40}")
+        models[obj_id] = ModelInfo(cat, instance)
     files = None
     if data.get("files") is not None:  # absent (datasets written before the field): undeclared
         try:
@@ -189,11 +232,11 @@ def read_dataset_info(root: str | os.PathLike) -> DatasetInfo:
         except ValueError as exc:
             raise RecordError(str(exc)) from None
     return DatasetInfo(
-        name=_field(data, "name", w, str),
-        length_unit=_field(data, "length_unit", w, str),
+        name=name,
+        length_unit=unit,
         categories=cats,
         models=models,
-        generator=data.get("generator", {}),
+        generator=generator,
         schema_version=version,
         files=files,
     )

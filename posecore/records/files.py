@@ -81,6 +81,8 @@ def read_json(path: str | os.PathLike) -> Any:
         raise RecordError(
             f"{path}: invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}"
         ) from None
+    except RecursionError:  # arrays or objects nested thousands deep
+        raise RecordError(f"{path}: invalid JSON: nested too deeply") from None
 
 
 @contextlib.contextmanager

@@ -59,16 +59,18 @@ def workdir(hardening_inputs, tmp_path) -> Path:
 
 @pytest.fixture
 def refused(capfd):
-    """refused(argv, code, named, *roots): run the row and check it (module docstring);
-    returns stderr."""
+    """refused(argv, code, named, *roots, stream="err"): run the row and check it (module
+    docstring; `named` is searched in `stream`, with exit 2 the one line of stderr); returns
+    that stream."""
 
-    def check(argv: list, code: int, named: str, *roots: Path) -> str:
+    def check(argv: list, code: int, named: str, *roots: Path, stream: str = "err") -> str:
         before = snapshot(*roots)
         got, out, err = run_cli(argv, capfd)
         text = out + err
         assert "Traceback" not in text, text
         assert got == code, (got, text)
-        assert re.search(named, err), f"{named!r} not in:\n{err}"
+        message = out if stream == "out" else err
+        assert re.search(named, message), f"{named!r} not in:\n{message}"
         if code == 2:
             lines = [ln for ln in err.splitlines() if ln.strip()]
             assert len(lines) == 1, err
@@ -78,6 +80,6 @@ def refused(capfd):
         if code == 2:
             added = sorted(set(after) - set(before))
             assert not added, f"bad input, yet written: {added}"
-        return err
+        return message
 
     return check
