@@ -72,7 +72,16 @@ class GridScorer:
         self.device = dev = torch.device(device)
         self.size = size
         self.locations = np.rint(locations).astype(np.int64)  # (L, 2) integer pixels (u, v)
-        offs = np.rint(cache.offsets * W).astype(np.int64)  # (R, D, V, 2) pixels
+        # (R, D, V, 2) pixels. An offset that puts its vertex off the map from every location
+        # reads 0 (the padding) whatever its size, so it is clipped to the first such value:
+        # the padding, and the memory, stay bounded by the map for any field of view (a wide
+        # camera's near vertices project thousands of map widths away).
+        lo, hi = self.locations.min(0), self.locations.max(0)
+        far = float(W + H)  # off the map from anywhere (a vertex behind the camera, say)
+        offs = np.nan_to_num(cache.offsets * W, nan=far, posinf=far, neginf=-far)
+        offs[..., 0] = np.clip(offs[..., 0], -(hi[0] + 1), W - lo[0])
+        offs[..., 1] = np.clip(offs[..., 1], -(hi[1] + 1), H - lo[1])
+        offs = np.rint(offs).astype(np.int64)
         self.n_r, self.n_d, V = offs.shape[:3]
         self.pad = pad = int(np.abs(offs).max()) + 1
         self.Hp, self.Wp = H + 2 * pad, W + 2 * pad

@@ -28,6 +28,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from posecore.camera import MAX_IMAGE_SIDE
 from posecore.config import ConfigError, coerce, from_plain, read_yaml
 from posecore.config import option as _f
 from train.config import CANVAS_MULTIPLE
@@ -362,8 +363,10 @@ class InferConfig:
             object.__setattr__(self, key, coerce(getattr(self, key), hint, key))
         if self.image_size is not None:
             size = list(self.image_size)
-            ok = all(s >= CANVAS_MULTIPLE and s % CANVAS_MULTIPLE == 0 for s in size)
-            _require(ok, "image_size", f"[H, W], multiples of {CANVAS_MULTIPLE}, or null", size)
+            ok = all(CANVAS_MULTIPLE <= s <= MAX_IMAGE_SIDE and s % CANVAS_MULTIPLE == 0
+                     for s in size)  # fmt: skip
+            want = f"[H, W], multiples of {CANVAS_MULTIPLE} up to {MAX_IMAGE_SIDE}, or null"
+            _require(ok, "image_size", want, size)
         if self.image_scale is not None:
             s = self.image_scale
             _require(math.isfinite(s) and s > 0, "image_scale", "a number > 0 or null", s)

@@ -25,7 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["DEFAULT_FOV_DEG", "check_fov", "exif_focal_px", "parse_K", "photo_intrinsics"]
+from posecore.camera import FOV_RANGE_DEG, check_camera
+
+__all__ = ["DEFAULT_FOV_DEG", "check_camera", "check_fov", "exif_focal_px", "parse_K",
+           "photo_intrinsics"]  # fmt: skip
 
 #: horizontal field of view assumed for a photo without --K, --fov or EXIF focal length
 DEFAULT_FOV_DEG = 55.0
@@ -53,10 +56,11 @@ def parse_K(text: str) -> tuple[float, float, float, float]:
 
 
 def check_fov(fov_deg: float) -> float:
-    """The --fov value if it is a horizontal field of view in (1, 170) degrees, else
-    ValueError naming --fov."""
-    if not (math.isfinite(fov_deg) and 1.0 < fov_deg < 170.0):
-        raise ValueError(f"--fov: expected degrees in (1, 170), got {fov_deg!r}")
+    """The --fov value if it is a horizontal field of view in FOV_RANGE_DEG (1, 170) degrees,
+    else ValueError naming --fov."""
+    lo, hi = FOV_RANGE_DEG
+    if not (math.isfinite(fov_deg) and lo < fov_deg < hi):
+        raise ValueError(f"--fov: expected degrees in ({lo:g}, {hi:g}), got {fov_deg!r}")
     return fov_deg
 
 
@@ -67,6 +71,17 @@ def _number(value) -> float | None:
     except (TypeError, ValueError, ZeroDivisionError):
         return None
     return x if math.isfinite(x) and x > 0 else None
+
+
+def _unit_code(value) -> int | None:
+    """FocalPlaneResolutionUnit as its code (absent: 2, inches, the EXIF default); None for a
+    value that is no code (a string, a fraction, garbage), so the focal length is unusable and
+    the next rule applies."""
+    if value is None:
+        return 2
+    if isinstance(value, int) and not isinstance(value, bool):
+        return value
+    return None
 
 
 def exif_focal_px(path: str | Path, width: int, height: int) -> tuple[float, str] | None:
@@ -89,7 +104,7 @@ def exif_focal_px(path: str | Path, width: int, height: int) -> tuple[float, str
         fx = f35 * math.hypot(width, height) / FULL_FRAME_DIAGONAL_MM
         return fx, f"EXIF 35 mm-equivalent focal length {f35:g} mm"
     f_mm, x_res = _number(ifd.get(_FOCAL_MM)), _number(ifd.get(_PLANE_X_RES))
-    unit = _UNIT_MM.get(int(ifd.get(_PLANE_RES_UNIT, 2) or 2))
+    unit = _UNIT_MM.get(_unit_code(ifd.get(_PLANE_RES_UNIT)))
     if f_mm is not None and x_res is not None and unit is not None:
         # pixels per mm on the sensor, scaled from the stored size to the decoded one
         fx = f_mm * x_res / unit * max(width, height) / sensor_w
@@ -109,23 +124,35 @@ def photo_intrinsics(
     cx, cy = (width - 1) / 2, (height - 1) / 2
     if K_text is not None:
         fx, fy, cx, cy = parse_K(K_text)
-        how = "--K"
+        how = source = "--K"
     elif fov_deg is not None:
         fx = fy = width / 2 / math.tan(math.radians(check_fov(fov_deg)) / 2)
         how = f"--fov {fov_deg:g} deg"
+        source = "--fov"
     else:
         found = exif_focal_px(path, width, height)
+        source = "EXIF"
         if found is not None:
             fx, how = found
-        else:
+            try:  # a focal length no camera has is unusable: the default applies
+                check_camera(_K(fx, fx, cx, cy), width, height, how)
+            except ValueError:
+                found = None
+        if found is None:
             fx = width / 2 / math.tan(math.radians(DEFAULT_FOV_DEG) / 2)
             how = (
                 f"no K, --fov or EXIF focal length: default horizontal fov {DEFAULT_FOV_DEG:g} deg"
             )
+            source = "the default field of view"
         fy = fx
+    check_camera(_K(fx, fy, cx, cy), width, height, f"{Path(path).name}: camera ({source})")
     fov = math.degrees(2 * math.atan(width / 2 / fx))
     note = (
         f"{Path(path).name}: fx {fx:.1f} fy {fy:.1f} cx {cx:.1f} cy {cy:.1f} px "
         f"(horizontal fov {fov:.1f} deg; {how})"
     )
-    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]), note
+    return _K(fx, fy, cx, cy), note
+
+
+def _K(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
+    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])

@@ -118,7 +118,7 @@ def _check_image(record: Any, where: str) -> None:
     for key in ("split", "scene_id", "im_id", "objects"):
         if key not in record:
             raise RecordError(f"{where}.{key}: missing field")
-    if not isinstance(record["split"], str) or not record["split"]:
+    if not isinstance(record["split"], str):  # "" for a plain image
         raise RecordError(f"{where}.split: expected a split name, got {record['split']!r:.60}")
     for key in ("scene_id", "im_id"):
         v = record[key]

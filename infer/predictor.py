@@ -41,6 +41,7 @@ from infer.coarse import propose_at
 from infer.config import InferConfig
 from infer.estimate import NULL_TRACE, CategoryModel, Estimate, NullTrace, Trace, estimate
 from posecore import imageops
+from posecore.camera import check_camera
 from posecore.imageops import LabelledImage
 from train.config import CANVAS_MULTIPLE
 
@@ -108,8 +109,10 @@ class Predictor:
         )
 
     def _fit(self, rgb: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, tuple]:
-        """(canvas uint8 (Hc, Wc, 3), feature-map K, scale, offset) of an RGB image."""
-        img = LabelledImage(rgb, np.asarray(K, float), [], None, None)
+        """(canvas uint8 (Hc, Wc, 3), feature-map K, scale, offset) of an RGB image; ValueError
+        for a camera out of posecore.camera's range (whatever its source)."""
+        K = check_camera(K, rgb.shape[1], rgb.shape[0], "cam_K")
+        img = LabelledImage(rgb, K, [], None, None)
         Hc, Wc = self.canvas_for(img.height, img.width)
         s = self.config.image_scale or min(Wc / img.width, Hc / img.height)
         w, h = max(1, round(img.width * s)), max(1, round(img.height * s))

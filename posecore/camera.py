@@ -121,3 +121,38 @@ def unproject(pixels, depth, K) -> np.ndarray:
     depth = np.broadcast_to(as_array(depth, "depth"), (pixels.shape[0],))
     rays = np.concatenate([pixels, np.ones((pixels.shape[0], 1))], axis=1) @ np.linalg.inv(K).T
     return rays * depth[:, None]
+
+
+#: the fields of view (degrees, horizontal and vertical) a camera may have, whatever its source
+#: (--K, --fov, EXIF, a dataset's cam_K): wide-angle phone cameras (about 106 degrees) inside
+FOV_RANGE_DEG = (1.0, 170.0)
+#: the largest image side, in pixels, a command renders or resizes to (synth --resolution,
+#: infer image_size)
+MAX_IMAGE_SIDE = 16384
+
+
+def field_of_view_deg(focal_px: float, side_px: float) -> float:
+    """The field of view (degrees) across `side_px` pixels of a pinhole of focal `focal_px`."""
+    return float(np.degrees(2.0 * np.arctan(side_px / 2.0 / focal_px)))
+
+
+def check_camera(K, width: int, height: int, source: str) -> np.ndarray:
+    """K (3, 3) of a (width, height) image if it is a pinhole with finite entries, fx, fy > 0
+    and horizontal and vertical fields of view in FOV_RANGE_DEG; else ValueError in one form
+    for every source: "<source>: expected ... got ...". Returns K as float64."""
+    lo, hi = FOV_RANGE_DEG
+    K = np.asarray(K, dtype=np.float64)
+    want = (
+        f"expected a pinhole K with horizontal and vertical fields of view in ({lo:g}, {hi:g}) "
+        "degrees"
+    )
+    if K.shape != (3, 3) or not np.all(np.isfinite(K)) or K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise ValueError(f"{source}: {want}, got {np.round(K, 3).tolist()}")
+    hfov = field_of_view_deg(K[0, 0], width)
+    vfov = field_of_view_deg(K[1, 1], height)
+    if not (lo < hfov < hi and lo < vfov < hi):
+        raise ValueError(
+            f"{source}: {want}, got fx {K[0, 0]:g}, fy {K[1, 1]:g} px on a {width}x{height} "
+            f"image: {hfov:.1f} x {vfov:.1f} degrees"
+        )
+    return K

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+from posecore.camera import MAX_IMAGE_SIDE
 from posecore.config import ConfigError, from_plain, option, read_yaml
 from posecore.config import to_plain as _to_plain
 from posecore.levels import DEFAULT_LEVEL_BINS
@@ -224,8 +225,9 @@ def validate(cfg: SynthConfig) -> None:
                 raise ConfigError(f"{name}: expected values >= {lo}, got {list(value)}")
 
     W, H = cfg.resolution
-    if int(W) != W or int(H) != H or W < 8 or H < 8:
-        raise ConfigError(f"resolution: expected integers >= 8, got {list(cfg.resolution)}")
+    if int(W) != W or int(H) != H or not (8 <= W <= MAX_IMAGE_SIDE and 8 <= H <= MAX_IMAGE_SIDE):
+        got = list(cfg.resolution)
+        raise ConfigError(f"resolution: expected integers >= 8 and <= {MAX_IMAGE_SIDE}, got {got}")
     if int(cfg.samples) != cfg.samples or cfg.samples < 1:
         raise ConfigError(f"samples: expected an integer >= 1, got {cfg.samples!r}")
     if not cfg.categories:

@@ -190,7 +190,32 @@ def read_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
     missing = [k for k in _REQUIRED if k not in data]
     if missing:
         raise CheckpointError(f"{p}: checkpoint lacks {missing}")
+    _check_entries(p, data)
     return data
+
+
+def _check_entries(p: Path, data: dict) -> None:
+    """The types of the entries every reader relies on; CheckpointError naming file and key."""
+
+    def bad(key: str, want: str, got: Any) -> CheckpointError:
+        return CheckpointError(f"{p}: checkpoint key {key!r}: expected {want}, got {got!r:.60}")
+
+    step = data["step"]
+    if not isinstance(step, int) or isinstance(step, bool) or step < 0:
+        raise bad("step", "an integer >= 0", step)
+    for key in ("model", "model_info", "memory", "config"):
+        if not isinstance(data[key], dict):
+            raise bad(key, "a mapping", type(data[key]).__name__)
+    info = data["model_info"]
+    if not isinstance(info.get("backbone"), str):
+        raise bad("model_info.backbone", "a backbone name", info.get("backbone"))
+    for key in ("feature_dim", "decoder_channels"):
+        v = info.get(key)
+        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+            raise bad(f"model_info.{key}", "an integer >= 1", v)
+    cats = data.get("categories", {})
+    if not isinstance(cats, dict) or not all(isinstance(c, dict) for c in cats.values()):
+        raise bad("categories", "a mapping of category records", cats)
 
 
 @dataclass

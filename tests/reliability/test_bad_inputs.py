@@ -203,7 +203,7 @@ CASES = [
     case("synth-samples-string", "synth --config {W}/cfg/synth_samples.yaml --out {C}/s", 2,
          r"synth_samples\.yaml\.samples: expected an integer, got 'many'"),
     case("synth-resolution-in-config", "synth --config {W}/cfg/synth_res.yaml --out {C}/s", 2,
-         r"resolution: expected integers >= 8, got \[4, 4\]"),
+         r"resolution: expected integers >= 8 and <= 16384, got \[4, 4\]"),
     case("synth-scalar-yaml", "synth --config {W}/cfg/scalar.yaml --out {C}/s", 2,
          r"scalar\.yaml: expected a mapping of keys at the top, got int"),
     case("synth-list-yaml", "synth --config {W}/cfg/list.yaml --out {C}/s", 2,
@@ -213,7 +213,7 @@ CASES = [
     case("synth-missing-config", "synth --config {W}/cfg/nope.yaml --out {C}/s", 2,
          r"nope\.yaml: config file not found"),
     case("synth-resolution-zero", "synth --out {C}/s --resolution 640x0", 2,
-         r"resolution: expected integers >= 8, got \[640, 0\]"),
+         r"resolution: expected integers >= 8 and <= 16384, got \[640, 0\]"),
     case("synth-resolution-garbage", "synth --out {C}/s --resolution abc", 2,
          r"argument --resolution: expected WxH such as 640x480, got 'abc'", proc=True),
     case("synth-samples-flag", "synth --out {C}/s --samples many", 2,
@@ -345,6 +345,11 @@ CASES = [
          r"--K: expected fx,fy,cx,cy \(four numbers\), got 'abc'", P_JSON),
     case("infer-K-negative", INFER + " --input {W}/img.png --K=-5,5,1,1", 2,
          r"--K: expected finite numbers with fx, fy > 0, got '-5,5,1,1'", P_JSON),
+    case("infer-K-out-of-range", "infer --checkpoint {RUN} --input {W}/img.png --out {C}/p.json "
+         "--K 1,1,64,48 --quiet", 1, r"img\.png: camera \(--K\): expected a pinhole K with "
+         r"horizontal and vertical fields of view in \(1, 170\) degrees"),
+    case("infer-fov-110-is-estimated", "infer --checkpoint {RUN} --input {W}/img.png --out "
+         "{C}/p.json --fov 110 --quiet", 0, r"c2f infer: 1 images", stream="out"),
     case("infer-K-on-a-dataset", INFER + " --input {DS} --K 100,100,1,1", 2,
          r"--K: \S*ds is a dataset, whose images have their own camera"),
     case("infer-out-is-a-folder", "infer --checkpoint {W}/ckpt/trunc.pt --input {DS} "

@@ -66,7 +66,7 @@ ROWS = [
      r"integer >= 0, got 0\.5"),
     ("im-id-string", _set("images.0.im_id", "0"), r"images\[0\]\.im_id: expected an integer"),
     ("im-id-missing", _set("images.0.im_id", KeyError), r"images\[0\]\.im_id: missing field"),
-    ("split-empty", _set("images.0.split", ""), r"images\[0\]\.split: expected a split name"),
+    ("split-a-number", _set("images.0.split", 3), r"images\[0\]\.split: expected a split name"),
     ("time-nan", _set("images.0.time_s", math.nan), r"images\[0\]\.time_s: expected a finite"),
     ("image-a-string", _set("images.0", "x.png"), r"images\[0\]: expected an object, got str"),
     ("duplicate-image", _twice, r"images\[1\]: image test/0/0 \(split/scene_id/im_id\) is also "
