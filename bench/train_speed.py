@@ -1,5 +1,7 @@
-"""Benchmark of training: images per second for configs/train/cpu.yaml and paper.yaml on this
-machine, and (with --data) the vertex-correspondence accuracy reached by cpu.yaml in a given
+"""Benchmark of training: images per second for configs/train/cpu.yaml, cpu_diverse.yaml (the
+demo's recipe) and paper.yaml on this machine, with each step's time by part (data wait,
+forward, loss, backward, memory update, optimiser: train.loop's metrics.csv columns), and
+(with --data) the vertex-correspondence accuracy reached by cpu.yaml in a given
 number of minutes. Prints one JSON line.
 
     python bench/train_speed.py [--smoke] [--data DIR] [--minutes M] [--out RUN]
@@ -41,7 +43,7 @@ sys.path.insert(0, str(ROOT))
 
 from testing.toydata import write_toy_dataset  # noqa: E402
 from train.config import DataSource, TrainConfig, load_config  # noqa: E402
-from train.loop import train  # noqa: E402
+from train.loop import STEP_PARTS, train  # noqa: E402
 
 
 def _preset(name: str) -> TrainConfig:
@@ -67,6 +69,7 @@ def measure(cfg: TrainConfig, data: Path, work: Path, steps: int, warmup: int) -
     images = cfg.optim.batch_size * cfg.optim.accumulate
     per_step = [images / float(r["images_per_s"]) for r in rows]
     s_per_step = sum(per_step) / len(per_step)
+    parts = {k: round(sum(float(r[f"ms_{k}"]) for r in rows) / len(rows), 1) for k in STEP_PARTS}
     return {
         # Five significant figures each, so images_per_s == images / s_per_step holds to
         # 1e-4 however short a step is (three decimals of a 0.18 s step were 0.3% off).
@@ -79,6 +82,8 @@ def measure(cfg: TrainConfig, data: Path, work: Path, steps: int, warmup: int) -
         "workers": cfg.data.workers,
         "steps_timed": len(rows),
         "wall_s": round(wall, 1),
+        # ms per step by part (train.loop STEP_PARTS; data = waiting for the loader worker)
+        "parts_ms": parts,
     }
 
 
@@ -126,6 +131,10 @@ def main(argv: list[str] | None = None) -> int:
         cfg = _preset("cpu")
         cfg.device = args.device
         result["cpu_yaml"] = measure(cfg, data, work, steps=args.steps, warmup=8)
+        # the demo's recipe (c2f demo trains it): a frozen encoder, the transfer augmentations
+        cfg = _preset("cpu_diverse")
+        cfg.device = args.device
+        result["cpu_diverse_yaml"] = measure(cfg, data, work, steps=args.steps, warmup=8)
         if not args.skip_paper:
             cfg = _preset("paper")
             cfg.device = args.device

@@ -123,13 +123,17 @@ def test_train_speed_bench_smoke():
                     "python": str, "torch": str},
         "tiny_yaml": {"images_per_s": POS, "s_per_step": POS, "batch_size": int,
                       "accumulate": int, "image_size": ("ints", 2), "backbone": str,
-                      "workers": int, "steps_timed": int, "wall_s": POS},
+                      "workers": int, "steps_timed": int, "wall_s": POS,
+                      "parts_ms": {"data": NUM, "forward": POS, "loss": POS, "backward": POS,
+                                   "memory": POS, "optimizer": POS}},
     })  # fmt: skip
     assert out["bench"] == "train_speed" and out["machine"]["device"] == "cpu"
     tiny = out["tiny_yaml"]
     assert tiny["steps_timed"] == 3  # --smoke: 3 timed steps after 1 warm-up step
     images = tiny["batch_size"] * tiny["accumulate"]
     assert tiny["images_per_s"] == pytest.approx(images / tiny["s_per_step"], rel=2e-3)
+    # the parts are of the step: together no more than it (the rest: logging, the lr)
+    assert sum(tiny["parts_ms"].values()) <= 1000 * tiny["s_per_step"] * 1.01
 
 
 @pytest.mark.slow

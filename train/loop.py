@@ -69,7 +69,17 @@ CSV_FIELDS = (
     "val_acc",
     "val_acc_near",
     "elapsed_s",
+    # Milliseconds per optimiser step, by part, over the log window (host wall time: on CUDA
+    # asynchronous kernels shift time between parts). data = waiting for the loader.
+    "ms_data",
+    "ms_forward",
+    "ms_loss",
+    "ms_backward",
+    "ms_memory",
+    "ms_optimizer",
 )
+#: The parts of a step timed in metrics.csv (ms_<part>).
+STEP_PARTS = ("data", "forward", "loss", "backward", "memory", "optimizer")
 
 
 @dataclass
@@ -167,6 +177,13 @@ def _memory_stats(
     return out
 
 
+def _lap(parts: dict[str, float], part: str, since: float) -> float:
+    """Add the seconds since `since` to parts[part]; returns now (the next part's start)."""
+    now = time.perf_counter()
+    parts[part] += now - since
+    return now
+
+
 def _freeze_encoder_bn(model: torch.nn.Module) -> None:
     for m in model.encoder_batchnorms():
         m.eval()
@@ -257,9 +274,11 @@ def train(
     # ---- network and optimiser
     o = cfg.optim
     pretrained = None if cfg.model.pretrained in ("", "none") or saved else cfg.model.pretrained
+    # channels_last: the encoder's depthwise and the decoder's convolutions run about 1.3-1.9x
+    # faster in NHWC on 2 CPU cores (bench/train_speed.py), with the same values.
     net = build_feature_net(
         cfg.model.backbone, cfg.model.feature_dim, cfg.model.decoder_channels, pretrained
-    ).to(device)
+    ).to(device, memory_format=torch.channels_last)
     if cfg.model.freeze_encoder_bn:
         for m in net.encoder_batchnorms():
             for p in m.parameters():
@@ -395,7 +414,8 @@ def train(
     step = start_step
     saved_path: Path | None = None
     window_loss = window_v = window_b = 0.0
-    window_n = 0
+    window_n = window_steps = 0
+    window_parts = dict.fromkeys(STEP_PARTS, 0.0)  # seconds per part in this log window
     window_t = time.perf_counter()
     t0 = time.perf_counter()
     batches = iter(loader)
@@ -408,14 +428,18 @@ def train(
             if cfg.model.freeze_encoder_bn or encoder_frozen:
                 _freeze_encoder_bn(net)
             for micro in range(o.accumulate):
+                tick = time.perf_counter()
                 batch = next(batches)
+                tick = _lap(window_parts, "data", tick)
                 images = batch["image"].to(device, non_blocking=True).float() / 255.0
+                images = images.contiguous(memory_format=torch.channels_last)
                 last_micro = micro == o.accumulate - 1
                 sync = model.no_sync() if dist.distributed and not last_micro else nullcontext()
                 with sync:
                     with torch.autocast(device.type, dtype=amp_dtype, enabled=use_amp):
                         feats = model(net.normalize(images))  # (B, D, H/8, W/8)
                     feats = feats.float()
+                    tick = _lap(window_parts, "forward", tick)
                     uv = batch["uv"].to(device, non_blocking=True)
                     bg_uv = batch["bg_uv"].to(device, non_blocking=True)
                     vertex_f = sample_at_pixels(feats, uv, (H, W))
@@ -438,21 +462,27 @@ def train(
                         cfg.loss.clutter_weight,
                         cfg.loss.background_weight,
                     )
+                    tick = _lap(window_parts, "loss", tick)
                     scaler.scale(parts.total / o.accumulate).backward()
+                    tick = _lap(window_parts, "backward", tick)
                 # The loss has seen the memory as it was; now this batch updates it.
                 stats = _memory_stats(bank, vertex_f, visible, category, bg_f, bg_valid)
                 for name, st in zip(bank.categories, stats, strict=True):
                     bank[name].update(st.all_reduce(), cfg.memory.momentum)
+                _lap(window_parts, "memory", tick)
                 window_loss += float(parts.total.detach())
                 window_v += parts.vertex
                 window_b += parts.background
                 window_n += 1
+            tick = time.perf_counter()
             scaler.unscale_(optimizer)
             if o.clip_grad_norm > 0:
                 torch.nn.utils.clip_grad_norm_(params, o.clip_grad_norm)
             scaler.step(optimizer)
             scaler.update()
             optimizer.zero_grad(set_to_none=True)
+            _lap(window_parts, "optimizer", tick)
+            window_steps += 1
             done = step + 1
 
             # ---- logging, validation, checkpoints
@@ -468,6 +498,7 @@ def train(
                     "loss_background": window_b / window_n,
                     "images_per_s": ips,
                     "elapsed_s": time.perf_counter() - t0,
+                    **{f"ms_{k}": 1000 * v / window_steps for k, v in window_parts.items()},
                 }
                 if writer is not None:
                     for k in ("lr", "loss", "loss_vertex", "loss_background", "images_per_s"):
@@ -476,7 +507,8 @@ def train(
                 csv_file.flush()
                 pbar.set_postfix(loss=f"{row['loss']:.3f}", img_s=f"{ips:.1f}", refresh=False)
                 window_loss = window_v = window_b = 0.0
-                window_n = 0
+                window_n = window_steps = 0
+                window_parts = dict.fromkeys(STEP_PARTS, 0.0)
                 window_t = time.perf_counter()
             if dist.is_main and pbar is not None:
                 pbar.update(1)

@@ -17,7 +17,6 @@ import math
 from dataclasses import dataclass
 
 import torch
-import torch.nn.functional as F
 
 from posecore.diff.checks import check_tensor
 
@@ -30,29 +29,16 @@ __all__ = [
 ]
 
 
-def contrastive_logits(
+def _check_logit_inputs(
     features: torch.Tensor,
     labels: torch.Tensor,
     vertex_memory: torch.Tensor,
     clutter: torch.Tensor,
     neighbours: torch.Tensor,
-    temperature: float = 0.07,
-    clutter_weight: float = 0.005,
-) -> torch.Tensor:
-    """Logits (N, V + K) of N features against all vertices and the clutter queue.
-
-    Args:
-        features: (N, C) image features at visible vertices.
-        labels: (N,) int64 vertex index of each feature, in [0, V).
-        vertex_memory: (V, C) vertex features (treated as constants).
-        clutter: (K, C) clutter features (constants).
-        neighbours: (V, V) bool, True for distinct vertices too close to be negatives.
-        temperature: T > 0.
-        clutter_weight: w > 0; every clutter logit gets + log(w).
-
-    Returns:
-        (N, V + K): columns 0..V-1 vertices (-inf where masked), then the K clutter columns.
-    """
+    temperature: float,
+    clutter_weight: float,
+) -> None:
+    """ValueError naming the first argument of contrastive_logits / vertex_loss that is wrong."""
     check_tensor(features, "features", (None, None))
     N, C = features.shape
     check_tensor(vertex_memory, "vertex_memory", (None, C))
@@ -69,6 +55,35 @@ def contrastive_logits(
         raise ValueError(
             f"temperature, clutter_weight: expected > 0, got {temperature}, {clutter_weight}"
         )
+
+
+def contrastive_logits(
+    features: torch.Tensor,
+    labels: torch.Tensor,
+    vertex_memory: torch.Tensor,
+    clutter: torch.Tensor,
+    neighbours: torch.Tensor,
+    temperature: float = 0.07,
+    clutter_weight: float = 0.005,
+) -> torch.Tensor:
+    """Logits (N, V + K) of N features against all vertices and the clutter queue: the loss's
+    definition, written out (vertex_loss computes its cross-entropy without building them).
+
+    Args:
+        features: (N, C) image features at visible vertices.
+        labels: (N,) int64 vertex index of each feature, in [0, V).
+        vertex_memory: (V, C) vertex features (treated as constants).
+        clutter: (K, C) clutter features (constants).
+        neighbours: (V, V) bool, True for distinct vertices too close to be negatives.
+        temperature: T > 0.
+        clutter_weight: w > 0; every clutter logit gets + log(w).
+
+    Returns:
+        (N, V + K): columns 0..V-1 vertices (-inf where masked), then the K clutter columns.
+    """
+    _check_logit_inputs(
+        features, labels, vertex_memory, clutter, neighbours, temperature, clutter_weight
+    )
     mem = vertex_memory.detach().to(features.dtype)
     clu = clutter.detach().to(features.dtype)
     lv = (features @ mem.T) / temperature  # (N, V)
@@ -87,11 +102,26 @@ def vertex_loss(
     clutter_weight: float = 0.005,
 ) -> torch.Tensor:
     """Per-feature cross-entropy (N,) of `contrastive_logits` with each feature's own vertex as
-    the label (arguments as there)."""
-    logits = contrastive_logits(
+    the label (arguments as there).
+
+    Computed as logsumexp(vertex logits) (+) logsumexp(clutter logits) - own logit, without
+    concatenating the (N, V + K) logits or a log-softmax of them: half the time and memory of
+    F.cross_entropy on them, on 2 CPU cores (the same values to float rounding; a test checks
+    values and gradients against it). The own vertex is never masked (neighbours are distinct).
+    """
+    _check_logit_inputs(
         features, labels, vertex_memory, clutter, neighbours, temperature, clutter_weight
     )
-    return F.cross_entropy(logits, labels, reduction="none")
+    mem = vertex_memory.detach().to(features.dtype)
+    clu = clutter.detach().to(features.dtype)
+    lv = (features @ mem.T) / temperature  # (N, V)
+    own = lv.gather(1, labels[:, None])[:, 0]  # (N,)
+    lv = lv.masked_fill(neighbours.to(features.device)[labels], float("-inf"))
+    lc = (features @ clu.T) / temperature  # (N, K)
+    lse = torch.logaddexp(
+        torch.logsumexp(lv, dim=1), torch.logsumexp(lc, dim=1) + math.log(clutter_weight)
+    )
+    return lse - own
 
 
 def background_loss(background: torch.Tensor, vertex_memory: torch.Tensor) -> torch.Tensor:

@@ -47,7 +47,7 @@ def _dataset(tiny_config, root=None, **augment):
     if root is not None:
         cfg.data.sources = [DataSource(str(root))]
         cfg.data.val_holdout = 0.0
-    index = build_index(cfg.data, cfg.seed)
+    index = build_index(cfg.data)
     bank = NeuralMeshBank.create(index.cuboids, cfg.memory.n_vertices, 8, 4, 0)
     geom = {c: (bank[c].vertices.numpy(), bank[c].faces.numpy()) for c in bank.categories}
     return ObjectSampleDataset(index, "train", cfg.data, cfg.augment, geom, bank.categories, True)

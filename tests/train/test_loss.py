@@ -71,6 +71,29 @@ def test_gradcheck_vertex_and_background_loss():
     assert torch.autograd.gradcheck(lambda x: background_loss(x, mem), (f,))
 
 
+def test_vertex_loss_equals_cross_entropy_of_the_written_out_logits():
+    """The fused cross-entropy against F.cross_entropy over contrastive_logits (the loss's
+    definition): values and gradients, float64, with masked neighbours."""
+    g = torch.Generator().manual_seed(2)
+    f = F.normalize(torch.randn(50, 8, generator=g, dtype=torch.float64), dim=1)
+    mem = F.normalize(torch.randn(30, 8, generator=g, dtype=torch.float64), dim=1)
+    clutter = F.normalize(torch.randn(20, 8, generator=g, dtype=torch.float64), dim=1)
+    labels = torch.randint(0, 30, (50,), generator=g)
+    nb = torch.cdist(mem, mem) < 1.0
+    nb.fill_diagonal_(False)
+    assert nb.sum() > 60  # many masked negatives
+    a, b = f.clone().requires_grad_(True), f.clone().requires_grad_(True)
+    fused = vertex_loss(a, labels, mem, clutter, nb, 0.07, 0.005)
+    ref = F.cross_entropy(
+        contrastive_logits(b, labels, mem, clutter, nb, 0.07, 0.005), labels, reduction="none"
+    )
+    assert torch.allclose(fused, ref, rtol=1e-12, atol=1e-12)
+    weights = torch.rand(50, generator=g, dtype=torch.float64)
+    (fused * weights).sum().backward()
+    (ref * weights).sum().backward()
+    assert torch.allclose(a.grad, b.grad, rtol=1e-10, atol=1e-12)
+
+
 def test_gradcheck_batch_loss_through_normalised_features():
     g = torch.Generator().manual_seed(1)
     raw = torch.randn(2, 4, 3, generator=g, dtype=torch.float64, requires_grad=True)
