@@ -12,6 +12,8 @@ import importlib
 import os
 import sys
 
+from posecore import interrupt
+
 #: subcommand -> (target "module:function", one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "synth": ("synth.cli:main", "render occluded multi-object scenes with Blender (bpy)"),
@@ -43,7 +45,39 @@ def _usage() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the `c2f` script; returns the process exit code."""
+    """Entry point of the `c2f` script; returns the process exit code.
+
+    Every subcommand runs under posecore.interrupt.stop_signals: SIGINT, SIGTERM or SIGHUP
+    ends it with one line and exit 128 + the signal number (130, 143, 129). A closed stdout
+    (`c2f ... | head -1`) ends it quietly, exit 141 (128 + SIGPIPE), as a shell tool would.
+    """
+    name = (list(sys.argv[1:] if argv is None else argv) or ["c2f"])[0]
+    try:
+        with interrupt.stop_signals():
+            code = _dispatch(argv)
+            sys.stdout.flush()  # a closed pipe shows here, not at exit
+        return code
+    except KeyboardInterrupt as exc:  # interrupt.Interrupted included
+        why = f"stopped by {interrupt.signal_name(exc)}"
+        print(f"c2f {name}: {why}; outputs are whole or absent (re-run the same command to "
+              "resume where it can)", file=sys.stderr)  # fmt: skip
+        return interrupt.exit_code(exc)
+    except BrokenPipeError:
+        _silence_stdout()
+        return 128 + 13  # SIGPIPE
+
+
+def _silence_stdout() -> None:
+    """Point fd 1 at /dev/null so the interpreter's last flush of stdout cannot fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
+def _dispatch(argv: list[str] | None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or args[0] in ("-h", "--help", "help"):
         print(_usage())

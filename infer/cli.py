@@ -30,8 +30,8 @@ process per GPU: `for k in 0 1 2 3; do c2f infer ... --out P$k.json --shard $k/4
 Exit codes: 0 done; 2 bad input (a bad argument, config, checkpoint or input, named in one line;
 every argument is checked before the model loads, the partial file right after it, and nothing
 is written before all pass); 1 a failed run (no image could be estimated, or an output could
-not be written); 130 interrupted (Ctrl-C; the same command resumes). An unreadable image is
-skipped with a warning (and tried again by a resumed run).
+not be written); 130, 143, 129 after SIGINT, SIGTERM, SIGHUP (one line; the same command
+resumes). An unreadable image is skipped with a warning (and tried again by a resumed run).
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ from infer.config import InferConfig, load_infer_config
 from infer.estimate import NULL_TRACE, Trace
 from infer.intrinsics import DEFAULT_FOV_DEG, check_fov, parse_K, photo_intrinsics
 from infer.paths import check_output_dir, check_output_file, check_overlaps
-from posecore import pascal3d, records
+from posecore import interrupt, pascal3d, records
 from posecore.records import RecordError
 
 
@@ -317,10 +317,11 @@ def _estimate(args, predictor, cfg, items, mine, info, box_file, identity, state
                     print(f"c2f infer: --viz: cannot write {name}: {exc}", file=sys.stderr)
                     return 1
             bar.set_postfix(objects=len(objs), s=f"{total:.1f}")
-    except KeyboardInterrupt:
-        print(f"c2f infer: interrupted with {len(lines)} of {len(mine)} images done (in "
-              f"{writer.path}); the same command resumes", file=sys.stderr)  # fmt: skip
-        return 130
+    except KeyboardInterrupt as exc:  # posecore.interrupt: SIGINT, SIGTERM, SIGHUP
+        print(f"c2f infer: stopped by {interrupt.signal_name(exc)} with {len(lines)} of "
+              f"{len(mine)} images done (in {writer.path}); the same command resumes",
+              file=sys.stderr)  # fmt: skip
+        return interrupt.exit_code(exc)
     if mine and not lines:
         writer.close(remove=True)  # nothing was estimated: leave nothing behind
         print(f"c2f infer: none of the {len(mine)} images could be estimated ({failed} "

@@ -19,34 +19,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
-import threading
 
+from posecore import interrupt
 from synth.config import ConfigError, load_config
 
 #: signals that stop a run cleanly; the exit code is 128 + the signal number
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-
-
-class Interrupted(BaseException):
-    """Raised in the main thread by STOP_SIGNALS while `c2f synth` runs."""
-
-    def __init__(self, signum: int):
-        super().__init__(signum)
-        self.signum = signum
-
-
-def _on_stop_signal(signum, frame) -> None:
-    for s in STOP_SIGNALS:  # a second signal must not interrupt the clean-up
-        signal.signal(s, signal.SIG_IGN)
-    raise Interrupted(signum)
+STOP_SIGNALS = interrupt.STOP_SIGNALS
+Interrupted = interrupt.Interrupted
 
 
 def _install_stop_handlers() -> dict:
-    if threading.current_thread() is not threading.main_thread():
-        return {}
-    return {s: signal.signal(s, _on_stop_signal) for s in STOP_SIGNALS}
+    return interrupt.install()
 
 
 def _resolution(text: str) -> tuple[int, int]:
@@ -127,17 +111,15 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, ValueError) as exc:
         print(f"c2f synth: {exc}", file=sys.stderr)
         return 2
-    except (Interrupted, KeyboardInterrupt) as exc:
-        signum = exc.signum if isinstance(exc, Interrupted) else int(signal.SIGINT)
+    except KeyboardInterrupt as exc:  # Interrupted included
         print(
-            f"c2f synth: stopped by {signal.Signals(signum).name}; finished scenes are kept: "
+            f"c2f synth: stopped by {interrupt.signal_name(exc)}; finished scenes are kept: "
             "re-run the same command to resume",
             file=sys.stderr,
         )
-        return 128 + signum
+        return interrupt.exit_code(exc)
     finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+        interrupt.restore(previous)
     s = summary
     ladder = cfg.occlusion.level == "ladder"
     print(
