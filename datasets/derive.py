@@ -99,6 +99,11 @@ def list_splits(root: str | os.PathLike) -> list[str]:
 
 def resolve_splits(root: str | os.PathLike, requested: list[str] | None) -> list[str]:
     """The splits to process: all of them, or the requested ones (InputError naming --split)."""
+    for split in requested or []:
+        try:
+            records.check_split_name(split)
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
     present = list_splits(root)
     if not requested:
         if not present:

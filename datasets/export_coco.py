@@ -276,6 +276,11 @@ def export_coco(
         check_output_file(out, "--out")
     except ValueError as exc:
         raise InputError(str(exc)) from None
+    for split in splits or []:
+        try:
+            records.check_split_name(split)
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
     present = list_splits(root)
     if splits:
         missing = [s for s in splits if s not in present]

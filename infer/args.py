@@ -79,6 +79,8 @@ def iter_inputs(
     Raises:
         ValueError: naming --input, when it does not exist or a folder holds no image.
     """
+    if split is not None:
+        records.check_split_name(split)
     if (path / "dataset.json").is_file():
         splits = (
             [split]

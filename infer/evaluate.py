@@ -579,6 +579,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"--rot-threshold: expected radians in (0, pi], got {args.rot_threshold}"
             )
         add_threshold = parse_add_threshold(args.add_threshold)
+        if args.split is not None:
+            records.check_split_name(args.split)
         if args.out:
             out = Path(args.out)
             written = [out, out.with_suffix(".md"), out.with_suffix(".png")]

@@ -95,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         check_output_file(args.out, "--out", (".png", ".pdf", ".svg"))
+        records.check_split_name(args.split)
         check_overlaps([("--out", args.out)], [("--checkpoint", args.checkpoint)],
                        [("--input", args.input)])  # fmt: skip
         where = f"{args.split}/{args.scene}"

@@ -54,7 +54,7 @@ GENERATOR_NAME = "c2f synth"
 #: since the same config and seed now give other scenes
 LAYOUT_VERSION = 2
 #: allowed split names: a plain folder name beside models/ (no path, no dot)
-SPLIT_NAME = re.compile(r"[A-Za-z0-9_-]+")
+SPLIT_NAME = records.SPLIT_NAME
 #: hidden file in --out while a new dataset's header (models/, dataset.json) is being written:
 #: a folder holding it and no dataset.json is one of ours left by a killed run, not the user's
 HEADER_MARKER = ".c2f-synth-header.incomplete"
@@ -344,12 +344,9 @@ class WorkerDied(RuntimeError):
 
 
 def check_split(split: str) -> None:
-    """Refuse a split name that is not a plain folder name beside models/ (ValueError)."""
-    if not SPLIT_NAME.fullmatch(split) or split == "models":
-        raise ValueError(
-            f"--split: expected a name of letters, digits, '_' and '-' other than 'models', "
-            f"got {split!r}"
-        )
+    """Refuse a split name that is not a plain folder name beside models/ (ValueError; the
+    rule of every command, posecore.records.check_split_name)."""
+    records.check_split_name(split)
 
 
 def _hidden_scene_id(name: str) -> int | None:

@@ -47,6 +47,7 @@ from datasets.importers.common import (
     ImportSummary,
     OutputStage,
     OutsideRoot,
+    check_split,
     existing_scene,
     inside,
     progress,
@@ -177,6 +178,7 @@ def import_bop(
     """
     root, out = Path(root), Path(out)
     mdir = root / models_dir
+    check_split(split)
     split_dir = root / split
     if not (mdir / "models_info.json").is_file() or not split_dir.is_dir():
         raise DatasetImportError(

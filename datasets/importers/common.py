@@ -487,3 +487,11 @@ def progress(iterable, total: int | None, desc: str):
     from tqdm import tqdm
 
     return tqdm(iterable, total=total, desc=desc, unit="img", disable=None, leave=False)
+
+
+def check_split(split: str) -> None:
+    """The split rule of every command (posecore.records.check_split_name), as bad input."""
+    try:
+        records.check_split_name(split)
+    except ValueError as exc:
+        raise DatasetImportError(str(exc)) from None

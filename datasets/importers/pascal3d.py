@@ -73,6 +73,7 @@ from datasets.importers.common import (
     ImportSummary,
     OutputStage,
     OutsideRoot,
+    check_split,
     existing_scene,
     find_image,
     inside,
@@ -485,11 +486,6 @@ def read_list(path: Path) -> list[str]:
     except OSError as exc:
         raise DatasetImportError(f"{path}: cannot read the image list ({exc})") from None
     return [ln.split()[0] for ln in lines if ln.strip()]
-
-
-def check_split(split: str) -> None:
-    if not split or "/" in split or "\\" in split or split.startswith(".") or split == "models":
-        raise DatasetImportError(f"--split: expected a plain folder name, got {split!r}")
 
 
 @dataclass(frozen=True)

@@ -67,6 +67,8 @@ from posecore.records.images import (
     write_rgb,
 )
 from posecore.records.layout import (
+    SPLIT_NAME,
+    check_split_name,
     depth_path,
     depth_png_path,
     find_rgb,
@@ -115,10 +117,12 @@ __all__ = [
     "ROLES",
     "RecordError",
     "SCHEMA_VERSION",
+    "SPLIT_NAME",
     "atomic_write_bytes",
     "atomic_write_json",
     "bbox_of_mask",
     "check_files",
+    "check_split_name",
     "dataset_lock",
     "depth_path",
     "depth_png_path",

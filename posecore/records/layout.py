@@ -4,11 +4,14 @@ finished scenes of a split."""
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 from posecore.records.files import RecordError
 
 __all__ = [
+    "SPLIT_NAME",
+    "check_split_name",
     "depth_path",
     "depth_png_path",
     "find_rgb",
@@ -18,6 +21,21 @@ __all__ = [
     "rgb_path",
     "scene_dir",
 ]
+
+
+#: a split folder's name: a plain name beside models/, never a path
+SPLIT_NAME = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def check_split_name(split: str, flag: str = "--split") -> str:
+    """`split` if it is a plain split name (SPLIT_NAME, not `models`), else ValueError naming
+    `flag`: a split given on a command line never reaches outside the dataset (`../other/x`)."""
+    if not isinstance(split, str) or not SPLIT_NAME.fullmatch(split) or split == "models":
+        raise ValueError(
+            f"{flag}: expected a name of letters, digits, '_' and '-' other than 'models', "
+            f"got {split!r}"
+        )
+    return split
 
 
 def scene_dir(root: str | os.PathLike, split: str, scene_id: int) -> Path:
