@@ -261,8 +261,10 @@ def _check_out(cfg: TrainConfig, out: Path) -> None:
     --pretrained file (posecore.outputs); ConfigError (bad input) if not."""
     pre = cfg.model.pretrained
     inputs = [("--pretrained", pre)] if pre not in (None, "", "imagenet", "none") else []
+    # a folder without dataset.json is refused later, by its own message (train.index)
     datasets = [("--data", s.path) for s in cfg.data.sources]
     datasets += [("--val", s.path) for s in cfg.data.val_sources]
+    datasets = [(f, p) for f, p in datasets if (Path(p) / "dataset.json").is_file()]
     try:
         check_overlaps([("--out", out)], inputs, datasets)
         check_output_dir(out, "--out")
