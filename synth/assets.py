@@ -15,6 +15,8 @@ from pathlib import Path
 
 __all__ = [
     "BACKDROP_SUFFIXES",
+    "check_user_assets",
+    "unreadable_image",
     "BUILTIN_BACKDROPS",
     "HDRI_SUFFIXES",
     "backdrop_images",
@@ -69,3 +71,52 @@ def backdrop_images(source: str, subset: str = "all") -> tuple[str, ...]:
             p for p in files if zlib.crc32(p.relative_to(root).as_posix().encode()) % 2 == parity
         ]
     return tuple(str(p) for p in files)
+
+
+def unreadable_image(path: str | Path) -> str | None:
+    """Why the image file at `path` cannot be decoded whole, or None when it can: .png / .jpg
+    through Pillow (a truncated file included), .hdr through OpenCV, .exr through OpenEXR
+    (every channel read). Blender would load such a file as a magenta placeholder."""
+    p = Path(path)
+    suffix = p.suffix.lower()
+    try:
+        if suffix == ".exr":
+            import OpenEXR
+
+            with OpenEXR.File(str(p), separate_channels=True) as f:
+                for part in f.parts:
+                    for channel in part.channels.values():
+                        _ = channel.pixels
+            return None
+        if suffix == ".hdr":
+            import cv2
+
+            log = cv2.utils.logging
+            level = log.getLogLevel()
+            log.setLogLevel(log.LOG_LEVEL_SILENT)  # the message below says it in one line
+            try:
+                image = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+            finally:
+                log.setLogLevel(level)
+            return "cannot decode the Radiance HDR image" if image is None else None
+        from PIL import Image
+
+        with Image.open(p) as im:
+            im.load()
+        return None
+    except Exception as exc:  # noqa: BLE001 - each decoder raises its own types
+        return f"cannot decode ({type(exc).__name__}: {' '.join(str(exc).split())[:120]})"
+
+
+def check_user_assets(hdris: str | None, backdrops: str | None) -> None:
+    """Every user HDRI and backdrop file decodes, checked once in the parent before anything
+    is written: ValueError naming the config key and the first file that does not (the scenes
+    draw from fixed lists, so a bad file is refused, not skipped)."""
+    for key, files in (
+        ("hdris", user_hdris(hdris) if hdris else ()),
+        ("backdrops", backdrop_images(backdrops) if backdrops and backdrops != "builtin" else ()),
+    ):
+        for f in files:
+            why = unreadable_image(f)
+            if why is not None:
+                raise ValueError(f"{key}: {f}: {why}; fix or remove the file")

@@ -38,6 +38,7 @@ from posecore import records
 from posecore.cuboid import cuboid_bounds
 from posecore.outputs import check_output_dir
 from posecore.records import CategoryInfo, DatasetInfo, ModelInfo
+from synth.assets import check_user_assets
 from synth.config import SynthConfig, recorded_config, to_plain
 from synth.obj_ids import SCALED_OBJ_ID_BASE
 from synth.objects import instance_surface_points
@@ -527,6 +528,7 @@ def run(
     t_start = time.perf_counter()
     out = Path(out)
     check_split(split)
+    check_user_assets(cfg.hdris, cfg.backdrops)
     device = probe_device(device)
     pool = build_pool(cfg, base_seed)
     prepare_out(out, cfg, pool, base_seed, split)
