@@ -4,9 +4,10 @@ and exit 128 + the signal number, no traceback; a closed stdout ends it quietly.
 
 - The table: each command, in-process, gets a real signal (os.kill of this process) from inside
   its run (when it first reads dataset.json, or for import and demo when their work starts).
-- Mid-run, in a fresh process: `c2f train` and `c2f infer` get SIGINT and SIGTERM after their
-  first checkpoint / first predicted image; the same command then resumes, and its outputs
-  equal an uninterrupted run's (weights bit for bit; predictions but for time_s).
+- Mid-run: `c2f train` and `c2f infer` get SIGINT after their first checkpoint / predicted
+  image (in this process), then SIGTERM in a fresh process resuming them; the same command
+  then resumes to the end, and its outputs equal an uninterrupted run's (weights bit for bit;
+  predictions but for time_s).
 - `c2f check ... | head` with the reader gone: no BrokenPipeError traceback, exit 141.
 """
 
@@ -152,22 +153,53 @@ def _logged_step(run: Path) -> int:
     return max((int(ln.split(",")[0]) for ln in lines if ln[:1].isdigit()), default=0)
 
 
+def _in_process_stop(monkeypatch, target: str, after: int, signum: int, argv: list[str],
+                     capfd) -> tuple[int, str]:  # fmt: skip
+    """Run `c2f argv` in this process, sending `signum` to it right after the after-th call of
+    module:function returns (a real signal, mid-run); (code, stderr)."""
+    import importlib
+
+    module_name, attr = target.split(":")
+    owner = importlib.import_module(module_name)
+    for part in attr.split(".")[:-1]:
+        owner = getattr(owner, part)
+    name = attr.split(".")[-1]
+    real, calls = getattr(owner, name), []
+
+    def wrapper(*args, **kwargs):
+        result = real(*args, **kwargs)
+        calls.append(1)
+        if len(calls) == after:
+            os.kill(os.getpid(), signum)
+        return result
+
+    monkeypatch.setattr(owner, name, wrapper)
+    capfd.readouterr()
+    code = c2f_main(argv)
+    monkeypatch.setattr(owner, name, real)
+    return code, capfd.readouterr().err
+
+
 @pytest.mark.slow
-def test_train_stopped_mid_run_resumes_exactly(toy, reference_run, tmp_path):
-    """SIGINT after the first checkpoint, SIGTERM to the resumed run after the second, then a
-    resume to the end: the weights of an uninterrupted run, bit for bit."""
+def test_train_stopped_mid_run_resumes_exactly(toy, reference_run, tmp_path, monkeypatch, capfd):
+    """SIGINT after the first checkpoint (in this process), SIGTERM to the resumed run after
+    the second (a fresh process), then a resume to the end: the weights of an uninterrupted
+    run, bit for bit."""
     import torch
 
     run = tmp_path / "run"
     argv = _train_argv(toy, run)
-    for signum, step, extra in ((signal.SIGINT, 3, []), (signal.SIGTERM, 5, ["--resume"])):
+    code, err = _in_process_stop(monkeypatch, "train.loop:save_checkpoint", 1, signal.SIGINT,
+                                 argv, capfd)  # fmt: skip
+    assert code == 130, (code, err)
+    _one_line(err, "c2f train: stopped by", signal.SIGINT)
 
-        def ready(s=step):
-            return (run / "checkpoints" / "last.pt").is_file() and _logged_step(run) >= s
+    def ready():
+        return (run / "checkpoints" / "last.pt").is_file() and _logged_step(run) >= 5
 
-        code, err = _stop_when([*argv, *extra], ready, signum)
-        assert code == 128 + signum, (code, err)
-        _one_line(err, "c2f train: stopped by", signum)
+    code, err = _stop_when([*argv, "--resume"], ready, signal.SIGTERM)
+    assert code == 143, (code, err)
+    _one_line(err, "c2f train: stopped by", signal.SIGTERM)
     assert c2f_main([*argv, "--resume"]) == 0
     got, want = _weights(run), _weights(reference_run)
     assert got["step"] == want["step"] == 8
@@ -199,18 +231,24 @@ def _entries(path: Path) -> list[dict]:
 
 
 @pytest.mark.slow
-def test_infer_stopped_mid_run_resumes_exactly(toy, model, reference_predictions, tmp_path):
-    """SIGINT after one image, SIGTERM to the resumed run after the second, then a resume: the
-    predictions of an uninterrupted run (but for time_s)."""
+def test_infer_stopped_mid_run_resumes_exactly(toy, model, reference_predictions, tmp_path,
+                                               monkeypatch, capfd):  # fmt: skip
+    """SIGINT after one image (in this process), SIGTERM to the resumed run after the second
+    (a fresh process), then a resume: the predictions of an uninterrupted run (but time_s)."""
     out = tmp_path / "p.json"
     partial = Path(f"{out}.partial.jsonl")
-    for signum, lines in ((signal.SIGINT, 2), (signal.SIGTERM, 3)):  # header + images done
-        ready = lambda n=lines: partial.is_file() and partial.read_bytes().count(b"\n") >= n  # noqa: E731
-        code, err = _stop_when(_infer_argv(toy, model, out), ready, signum)
-        assert code == 128 + signum, (code, err)
-        _one_line(err, "c2f infer: stopped by", signum)
-        assert partial.is_file() and not out.exists()
-    assert c2f_main(_infer_argv(toy, model, out)) == 0
+    argv = _infer_argv(toy, model, out)
+    code, err = _in_process_stop(monkeypatch, "infer.runs:PartialWriter.append", 1,
+                                 signal.SIGINT, argv, capfd)  # fmt: skip
+    assert code == 130, (code, err)
+    _one_line(err, "c2f infer: stopped by", signal.SIGINT)
+    assert partial.read_bytes().count(b"\n") == 2 and not out.exists()  # header + 1 image
+    ready = lambda: partial.read_bytes().count(b"\n") >= 3  # noqa: E731
+    code, err = _stop_when(argv, ready, signal.SIGTERM)
+    assert code == 143, (code, err)
+    _one_line(err, "c2f infer: stopped by", signal.SIGTERM)
+    assert partial.is_file() and not out.exists()
+    assert c2f_main(argv) == 0
     assert _entries(out) == _entries(reference_predictions)
 
 
