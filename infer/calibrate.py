@@ -153,8 +153,12 @@ def main(argv: list[str] | None = None) -> int:
     kps = {c: add_keypoints(ci.cuboid_lower, ci.cuboid_upper) for c, ci in info.categories.items()}
     X, y = [], []
     for i, (_key, path, K, *_rest, frame) in enumerate(items):
-        rgb = records.read_rgb(path)
-        ests, _ = predictor.predict(rgb, K)
+        try:  # a labelled image that cannot be read, or of a camera out of range: bad input
+            rgb = records.read_rgb(path)
+            ests, _ = predictor.predict(rgb, K)
+        except ValueError as exc:  # RecordError too
+            print(f"c2f calibrate: {path}: {exc}; nothing written", file=sys.stderr)
+            return 2
         for cat in {e.category for e in ests} & set(kps):
             mine = [e for e in ests if e.category == cat]
             targets = [o.cam_from_obj for o in frame.objects

@@ -20,6 +20,7 @@ import torch
 from infer.paths import check_output_file, check_overlaps
 from infer.refine import ImageScores, render_and_compare_loss
 from posecore import pascal3d, records
+from posecore.camera import check_camera
 from posecore.diff import transform_points
 
 #: dimension -> (offsets, unit label); angles in degrees, distance as a factor, pixels on the map
@@ -115,6 +116,7 @@ def main(argv: list[str] | None = None) -> int:
         info = records.read_dataset_info(args.input)
         category = info.category_of(obj.obj_id)
         rgb = records.read_rgb(records.find_rgb(scene, args.im))
+        check_camera(frame.camera.K, rgb.shape[1], rgb.shape[0], f"{scene}: cam_K of {args.im}")
         from infer.predictor import Predictor
 
         predictor = Predictor(args.checkpoint)

@@ -90,6 +90,11 @@ def workspace(tmp_path_factory) -> dict[str, str]:
     for m in info["models"].values():
         m["category"] = "bus"
     (W / "ds_bus" / "dataset.json").write_text(json.dumps(info))
+    shutil.copytree(ds, W / "ds_wide_K")  # a camera of a 179.6-degree field of view
+    cams = json.loads((W / "ds_wide_K/test/000000/scene_camera.json").read_text())
+    for cam in cams.values():
+        cam["cam_K"][0] = cam["cam_K"][4] = 0.2
+    (W / "ds_wide_K/test/000000/scene_camera.json").write_text(json.dumps(cams))
     dt = write_toy_dataset(W / "dt", n_images=4, seed=2, images_per_scene=4)  # train split
     shutil.copytree(dt, W / "dt_trunc")
     _truncate_pngs(W / "dt_trunc")
@@ -434,6 +439,13 @@ CASES = [
          "--max-images 0", 2, r"--max-images: expected an integer >= 1, got 0", C_JSON),
     case("calibrate-out-is-a-folder", "calibrate --checkpoint {RUN}/checkpoints/last.pt --data "
          "{DS} --out {C}/out", 2, r"--out: \S*out is a directory", FULL),
+    case("calibrate-truncated-png", "calibrate --checkpoint {RUN} --data {W}/ds_trunc --out "
+         "{C}/c.json", 2, r"ds_trunc/test/000000/rgb/000000\.png: cannot decode image", C_JSON),
+    case("calibrate-camera-out-of-range", "calibrate --checkpoint {RUN} --data {W}/ds_wide_K "
+         "--out {C}/c.json", 2, r"000000\.png: cam_K: expected a pinhole K with horizontal and "
+         r"vertical fields of view in \(1, 170\) degrees", C_JSON),
+    case("infer-camera-out-of-range", "infer --checkpoint {RUN} --input {W}/ds_wide_K --out "
+         "{C}/p.json --quiet", 1, r"000000\.png: skipped \(cam_K: expected a pinhole K"),
     case("calibrate-too-few-estimates", CALIB + " --checkpoint {RUN}/checkpoints/last.pt "
          "--quiet", 1, r"need at least 5 estimates of each label to fit, got \d+ detections",
          C_JSON),
@@ -457,6 +469,8 @@ CASES = [
          r"--im: scene test/0 has no image 5", L_PNG),
     case("viz-truncated-png", VIZ + " --checkpoint {W}/ckpt/trunc.pt --input {W}/ds_trunc", 2,
          r"ds_trunc/test/000000/rgb/000000\.png: cannot decode image", L_PNG),
+    case("viz-camera-out-of-range", VIZ + " --checkpoint {RUN} --input {W}/ds_wide_K", 2,
+         r"000000: cam_K of 0: expected a pinhole K with horizontal", L_PNG),
     case("viz-other-category", VIZ + " --checkpoint {RUN} --input {W}/ds_bus", 2,
          r"--checkpoint: a model of \['car'\], but the object is a bus", L_PNG),
     case("viz-unknown-kind", "viz frob", 2, r"unknown kind 'frob'"),
