@@ -695,7 +695,13 @@ def run_check(
         show_progress: a progress bar over scenes (when stderr is a terminal).
     """
     bins = dict(level_bins) if level_bins is not None else None
-    return _Checker(Path(root), project, bins, min_iou).run(show_progress)
+    checker = _Checker(Path(root), project, bins, min_iou)
+    try:
+        return checker.run(show_progress)
+    except Exception as exc:  # noqa: BLE001 - the last guard (scenes have their own): no input
+        # makes check raise; what was found so far is kept
+        checker.defect(checker.root, f"unreadable ({type(exc).__name__}: {exc})")
+        return checker.report
 
 
 def check_dataset(root: str | Path, **kwargs: Any) -> list[Defect]:

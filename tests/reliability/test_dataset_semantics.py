@@ -142,3 +142,16 @@ def test_an_error_no_reader_foresaw_is_a_defect_of_its_scene(hardening_inputs, m
         d.path == "test/000000" and "unreadable (OverflowError: cannot convert" in d.message
         for d in report.defects
     ), report.defects
+
+
+def test_an_error_outside_the_scenes_is_a_defect_of_the_dataset(hardening_inputs, monkeypatch):
+    from datasets import check
+
+    def boom(generator):
+        raise TypeError("unhashable type: 'list'")
+
+    monkeypatch.setattr(check, "generator_chain", boom)
+    report = check.run_check(hardening_inputs["DS"], project=False)
+    assert [d.message for d in report.defects] == [
+        "unreadable (TypeError: unhashable type: 'list')"
+    ]
