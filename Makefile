@@ -20,8 +20,10 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
+# Both cores: each worker takes whole test files that share a module fixture, heaviest first
+# (tests/conftest.py, schedule_for_workers); `pytest -m "not slow"` is the quick serial loop.
 test: lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder
 
 demo: $(STAMP)
 	$(BIN)/c2f demo --out out/demo

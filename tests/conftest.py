@@ -34,7 +34,52 @@ def has_bpy() -> bool:
 BPY_MISSING_IN_CI = pytest.StashKey[bool]()
 
 
+#: Rough cost of a test for the parallel schedule (seconds on 2 cores): slow-marked tests
+#: take 3 s to 2 minutes (the longest say so: @pytest.mark.slow(seconds=S)), bpy ones start
+#: Blender workers, the rest take well under a second.
+COST_SLOW, COST_BPY, COST_OTHER = 10.0, 4.0, 0.3
+SHARED_SCOPES = ("module", "class", "package")
+
+
+def schedule_for_workers(items: list) -> None:
+    """Order and group the tests for pytest-xdist (`make test`: -n 2 --dist loadgroup
+    --no-loadscope-reorder), in place.
+
+    - A test file whose tests share a module- or class-scoped fixture (a rendered dataset, a
+      trained checkpoint) is one unit (xdist_group = the file), so that the fixture is made
+      once, on one worker; every other test is a unit of its own.
+    - Units run heaviest first (the sum of COST_* over their tests), so that the long
+      end-to-end tests start at once and the many short ones fill the gaps: neither worker
+      is left alone with a two-minute test at the end.
+    Deterministic, so every worker collects the same order (xdist requires it).
+    """
+    unit_of: dict[int, str] = {}
+    cost: dict[str, float] = {}
+    first: dict[str, int] = {}
+    for i, item in enumerate(items):
+        defs = getattr(item, "_fixtureinfo", None)
+        shared = defs is not None and any(
+            d[-1].scope in SHARED_SCOPES for d in defs.name2fixturedefs.values() if d
+        )
+        unit = item.nodeid.split("::")[0] if shared else item.nodeid
+        if shared:
+            item.add_marker(pytest.mark.xdist_group(unit))
+        unit_of[id(item)] = unit
+        c = COST_OTHER
+        slow = item.get_closest_marker("slow")
+        if slow is not None:  # @pytest.mark.slow(seconds=S) where it is known to be long
+            c += float(slow.kwargs.get("seconds", COST_SLOW))
+        if item.get_closest_marker("bpy") is not None:
+            c += COST_BPY
+        cost[unit] = cost.get(unit, 0.0) + c
+        first.setdefault(unit, i)
+    order = {id(item): i for i, item in enumerate(items)}
+    items.sort(key=lambda it: (-cost[unit_of[id(it)]], first[unit_of[id(it)]], order[id(it)]))
+
+
 def pytest_collection_modifyitems(config, items):
+    if hasattr(config, "workerinput"):  # collected in a worker of pytest-xdist (-n N)
+        schedule_for_workers(items)
     marked = [item for item in items if item.get_closest_marker("bpy") is not None]
     if not marked:
         return

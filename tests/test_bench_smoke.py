@@ -95,7 +95,7 @@ def test_rasterizer_bench_smoke():
     assert out["speedup_vs_reference"] > 1  # the fast rasterizer is the point of the module
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=20)
 def test_infer_speed_bench_smoke():
     out = _run("infer_speed.py")
     per_object = {f"fine_{how}_s_per_object_{n}obj": POS
@@ -136,7 +136,7 @@ def test_train_speed_bench_smoke():
     assert sum(tiny["parts_ms"].values()) <= 1000 * tiny["s_per_step"] * 1.01
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=60)
 @pytest.mark.bpy
 def test_synth_throughput_bench_smoke():
     out = _run("synth_throughput.py")
@@ -159,7 +159,7 @@ def test_synth_throughput_bench_smoke():
     )
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=35)
 @pytest.mark.bpy
 def test_transfer_bench_smoke():
     out = _run("transfer.py")
@@ -177,7 +177,7 @@ def test_transfer_bench_smoke():
     assert out["ood_L0_mean"] == out["sets"]["roll"]["per_level"]["L0"]["acc_pi6"]
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=35)
 @pytest.mark.bpy
 def test_occlusion_bench_smoke():
     out = _run("occlusion.py")
@@ -196,7 +196,7 @@ def test_occlusion_bench_smoke():
     assert len({s["n"] for s in out["levels"].values()}) == 1 and out["levels"]["0"]["n"] >= 1
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=27)
 def test_gpu_bench_quick(tmp_path):
     """bench/gpu.sh --quick: one JSON line with every section (the CPU half where there is no
     CUDA device, saying so) and its Markdown summary; Cycles skipped with a message when bpy
@@ -233,7 +233,7 @@ def test_gpu_bench_quick(tmp_path):
     assert text.startswith("# GPU benchmark") and "## inference" in text
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=45)
 @pytest.mark.bpy
 def test_train_quality_bench_smoke():
     """bench/train_quality.py --smoke: training scenes, the speed probe turning the budget into

@@ -32,7 +32,7 @@ def _targets_per_level(test_data: Path) -> tuple[set, dict[int, int]]:
     return images, targets
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=120)  # the schedule's cost (tests/conftest.py)
 @pytest.mark.bpy
 def test_tiny_demo_end_to_end(tmp_path):
     out = tmp_path / "demo"

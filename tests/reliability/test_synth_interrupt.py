@@ -137,6 +137,7 @@ def _moments(mode: str, ready: float, wall: float) -> list[tuple[str, float]]:
     ][:TRIALS]
 
 
+@pytest.mark.slow(seconds=26)
 @pytest.mark.bpy
 @pytest.mark.parametrize("mode", ["group", "parent"])
 def test_kill_9_then_resume_equals_uninterrupted(reference, tmp_path, mode):

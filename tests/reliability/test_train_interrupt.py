@@ -117,6 +117,7 @@ def _kill_at_random(dataset: Path, run: Path, rng: random.Random, step_s: float)
     return proc.returncode
 
 
+@pytest.mark.slow(seconds=40)
 def test_kill_9_at_random_moments_then_resume_equals_an_uninterrupted_run(
     dataset, reference, tmp_path, capsys
 ):

@@ -13,7 +13,7 @@ import torch
 from testing.presets import REPO_ROOT as ROOT
 
 
-@pytest.mark.slow  # 27 s: torchrun starts two processes that import torch
+@pytest.mark.slow(seconds=15)  # 27 s: torchrun starts two processes that import torch
 def test_two_cpu_ranks_keep_one_memory_bank(toy_dataset, tmp_path):
     worker = ROOT / "tests" / "train" / "ddp_worker.py"
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
