@@ -29,32 +29,28 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from testing.benchtools import run_c2f, smoke_checkpoint  # noqa: E402
+
 SPLIT = "ladder"
-
-
-def _c2f(*args: str) -> None:
-    """Run `c2f ARGS`, failing loudly with its stderr."""
-    out = subprocess.run([sys.executable, "-m", "c2f", *args], cwd=ROOT, capture_output=True,
-                         text=True)  # fmt: skip
-    if out.returncode != 0:
-        raise SystemExit(f"c2f {args[0]} failed ({out.returncode}):\n{out.stderr[-4000:]}")
 
 
 def render(out: Path, args) -> Path:
     """The ladders' dataset (split `ladder`, one scene per ladder, im_id = level), rendered or
     resumed."""
     data = out / "ladders"
-    _c2f("synth", "--config", str(args.preset), "--out", str(data), "--scenes", str(args.ladders),
-         "--seed", str(args.seed), "--split", SPLIT, "--occlusion-level", "ladder",
-         "--resolution", args.resolution, "--samples", str(args.samples),
-         "--workers", str(args.workers), "--quiet")  # fmt: skip
+    run_c2f("synth", "--config", str(args.preset), "--out", str(data),
+            "--scenes", str(args.ladders),
+            "--seed", str(args.seed), "--split", SPLIT, "--occlusion-level", "ladder",
+            "--resolution", args.resolution, "--samples", str(args.samples),
+            "--workers", str(args.workers), "--quiet")  # fmt: skip
     return data
 
 
@@ -82,25 +78,13 @@ def score(data: Path, out: Path, args) -> dict:
     """`c2f infer` + `c2f eval` on the ladders; the figures and the inference time."""
     pred, metrics = out / "predictions.json", out / "metrics.json"
     t0 = time.perf_counter()
-    _c2f("infer", "--checkpoint", args.checkpoint, "--input", str(data), "--out", str(pred),
-         "--config", str(args.infer_config), "--quiet")  # fmt: skip
+    run_c2f("infer", "--checkpoint", args.checkpoint, "--input", str(data), "--out", str(pred),
+            "--config", str(args.infer_config), "--quiet")  # fmt: skip
     seconds = time.perf_counter() - t0
-    _c2f("eval", "--pred", str(pred), "--gt", str(data), "--out", str(metrics))
+    run_c2f("eval", "--pred", str(pred), "--gt", str(data), "--out", str(metrics))
     result = figures(json.loads(metrics.read_text()), json.loads(pred.read_text()))
     result["infer_seconds"] = seconds
     return result
-
-
-def smoke_checkpoint(folder: Path) -> str:
-    """A 2-step tiny model on the toy dataset (seconds): the figures mean nothing."""
-    sys.path.insert(0, str(ROOT))
-    from testing.presets import TINY_TRAIN
-    from testing.toydata import write_toy_dataset
-
-    data = write_toy_dataset(folder / "toy", n_images=6, seed=1)
-    _c2f("train", "--config", str(TINY_TRAIN), "--data", str(data), "--out", str(folder / "run"),
-         "--max-steps", "2", "--no-progress")  # fmt: skip
-    return str(folder / "run" / "checkpoints" / "last.pt")
 
 
 def main(argv: list[str] | None = None) -> int:

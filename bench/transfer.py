@@ -24,12 +24,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from testing.benchtools import run_c2f, smoke_checkpoint  # noqa: E402
 
 #: set name -> synth preset (configs/synth/)
 SETS = {
@@ -44,22 +46,15 @@ SETS = {
 }
 
 
-def _c2f(*args: str, quiet: bool = True) -> None:
-    """Run `c2f ARGS`, failing loudly with its stderr."""
-    out = subprocess.run([sys.executable, "-m", "c2f", *args], cwd=ROOT, capture_output=True,
-                         text=True)  # fmt: skip
-    if out.returncode != 0:
-        raise SystemExit(f"c2f {' '.join(args[:1])} failed ({out.returncode}):\n{out.stderr}")
-
-
 def render(name: str, out: Path, args) -> Path:
     """The set's dataset, one split per level (test_L<level>), rendered or resumed."""
     data = out / name
     for level in args.levels:
-        _c2f("synth", "--config", str(ROOT / "configs" / "synth" / SETS[name]), "--out", str(data),
-             "--scenes", str(args.scenes), "--seed", str(args.seed), "--split", f"test_L{level}",
-             "--occlusion-level", str(level), "--resolution", args.resolution,
-             "--samples", str(args.samples), "--workers", str(args.workers), "--quiet")  # fmt: skip
+        preset = str(ROOT / "configs" / "synth" / SETS[name])
+        run_c2f("synth", "--config", preset, "--out", str(data),
+                "--scenes", str(args.scenes), "--seed", str(args.seed), "--split", f"test_L{level}",
+                "--occlusion-level", str(level), "--resolution", args.resolution,
+                "--samples", str(args.samples), "--workers", str(args.workers), "--quiet")  # fmt: skip
     return data
 
 
@@ -67,10 +62,10 @@ def score(name: str, data: Path, out: Path, args) -> dict:
     """`c2f infer` + `c2f eval` on one set: per-level figures and the estimate count."""
     pred, metrics = out / f"{name}_pred.json", out / f"{name}_metrics.json"
     t0 = time.perf_counter()
-    _c2f("infer", "--checkpoint", args.checkpoint, "--input", str(data), "--out", str(pred),
-         "--config", args.infer_config, "--quiet")  # fmt: skip
+    run_c2f("infer", "--checkpoint", args.checkpoint, "--input", str(data), "--out", str(pred),
+            "--config", args.infer_config, "--quiet")  # fmt: skip
     seconds = time.perf_counter() - t0
-    _c2f("eval", "--pred", str(pred), "--gt", str(data), "--out", str(metrics))
+    run_c2f("eval", "--pred", str(pred), "--gt", str(data), "--out", str(metrics))
     m = json.loads(metrics.read_text())
     images = json.loads(pred.read_text())["images"]
     estimates = sum(len(im["objects"]) for im in images)
@@ -120,19 +115,6 @@ def table(results: dict, levels: list[int]) -> str:
         cells += [f(r["acc_pi6"]), f(r["map"]), f(r["estimates_per_target"])]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def smoke_checkpoint(folder: Path) -> str:
-    """A 2-step tiny model on the toy dataset (seconds): the figures mean nothing, the run
-    checks the plumbing."""
-    sys.path.insert(0, str(ROOT))
-    from testing.presets import TINY_TRAIN
-    from testing.toydata import write_toy_dataset
-
-    data = write_toy_dataset(folder / "toy", n_images=6, seed=1)
-    _c2f("train", "--config", str(TINY_TRAIN), "--data", str(data), "--out", str(folder / "run"),
-         "--max-steps", "2", "--no-progress")  # fmt: skip
-    return str(folder / "run" / "checkpoints" / "last.pt")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -48,26 +48,6 @@ def check_device(text: str) -> None:
             raise ValueError(f"--device: {text} requested, but this machine has {n} GPU(s)")
 
 
-def parse_shard(text: str) -> tuple[int, int]:
-    """--shard I/N -> (I, N), 0 <= I < N: the share of the work items i with i % N == I.
-
-    The convention of `c2f synth --shard` (synth.cli, over scene ids; written again here
-    because infer may not import synth, docs/design.md "Layout and import rules"); here the
-    items are an --input's images in `iter_inputs` order (after --max-images), so the N shards
-    of a job array split the images between them, each exactly once.
-
-    Raises:
-        argparse.ArgumentTypeError: not two integers with 0 <= I < N (argparse names --shard).
-    """
-    try:
-        i, n = (int(x) for x in text.split("/"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected I/N such as 0/4, got {text!r}") from None
-    if not (n >= 1 and 0 <= i < n):
-        raise argparse.ArgumentTypeError(f"expected 0 <= I < N, got {text!r}")
-    return i, n
-
-
 def iter_inputs(
     path: Path, split: str | None
 ) -> Iterator[tuple[str, Path, np.ndarray | None, str, int, int, records.FrameRecord | None]]:

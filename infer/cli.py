@@ -45,13 +45,14 @@ from pathlib import Path
 
 from infer import predictions as preds
 from infer import runs
-from infer.args import add_device_argument, check_device, iter_inputs, parse_shard
+from infer.args import add_device_argument, check_device, iter_inputs
 from infer.config import InferConfig, load_infer_config
 from infer.estimate import NULL_TRACE, Trace
 from infer.intrinsics import DEFAULT_FOV_DEG, check_fov, parse_K, photo_intrinsics
 from infer.paths import check_output_dir, check_output_file, check_overlaps
 from posecore import interrupt, pascal3d, records
 from posecore.records import RecordError
+from posecore.shards import parse_shard
 
 
 def _read_boxes(path: str) -> dict[str, dict[str, list[list[float]]]]:

@@ -22,6 +22,7 @@ import json
 import sys
 
 from posecore import interrupt
+from posecore.shards import parse_shard
 from synth.config import ConfigError, load_config
 
 #: signals that stop a run cleanly; the exit code is 128 + the signal number
@@ -39,16 +40,6 @@ def _resolution(text: str) -> tuple[int, int]:
         return int(w), int(h)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected WxH such as 640x480, got {text!r}") from None
-
-
-def _shard(text: str) -> tuple[int, int]:
-    try:
-        i, n = (int(x) for x in text.split("/"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected I/N such as 0/4, got {text!r}") from None
-    if not (n >= 1 and 0 <= i < n):
-        raise argparse.ArgumentTypeError(f"expected 0 <= I < N, got {text!r}")
-    return i, n
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -74,7 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["0", "1", "2", "3", "mixed", "none", "ladder"],
         help="overrides; ladder: each scene once per level of occlusion.levels",
     )
-    ap.add_argument("--shard", type=_shard, default=(0, 1), help="I/N: render scenes i %% N == I")
+    ap.add_argument(
+        "--shard", type=parse_shard, default=(0, 1), help="I/N: render scenes i %% N == I"
+    )
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     return ap
 
