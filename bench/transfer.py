@@ -54,7 +54,8 @@ def render(name: str, out: Path, args) -> Path:
         run_c2f("synth", "--config", preset, "--out", str(data),
                 "--scenes", str(args.scenes), "--seed", str(args.seed), "--split", f"test_L{level}",
                 "--occlusion-level", str(level), "--resolution", args.resolution,
-                "--samples", str(args.samples), "--workers", str(args.workers), "--quiet")  # fmt: skip
+                "--samples", str(args.samples), "--workers", str(args.workers),
+                "--quiet")  # fmt: skip
     return data
 
 
