@@ -274,8 +274,8 @@ def train(
     # ---- network and optimiser
     o = cfg.optim
     pretrained = None if cfg.model.pretrained in ("", "none") or saved else cfg.model.pretrained
-    # channels_last: the encoder's depthwise and the decoder's convolutions run about 1.3-1.9x
-    # faster in NHWC on 2 CPU cores (bench/train_speed.py), with the same values.
+    # channels_last (NHWC): EfficientNet-Lite0's forward pass takes 0.78x the CPU time on 2
+    # cores (batch 8, 192 x 256, the same values); the decoder's backward gains nothing.
     net = build_feature_net(
         cfg.model.backbone, cfg.model.feature_dim, cfg.model.decoder_channels, pretrained
     ).to(device, memory_format=torch.channels_last)
