@@ -42,6 +42,8 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 import transfer  # noqa: E402  (bench/transfer.py: the held-out sets and their scoring)
 
+from testing.benchtools import run_c2f  # noqa: E402  (transfer put the repository on the path)
+
 PROBE_STEPS = 24
 PROBE_WARMUP = 8
 
@@ -73,7 +75,7 @@ def final_validation(run: Path) -> dict[str, float | None]:
 def train_data(args, out: Path) -> Path:
     """The training scenes (rendered, or resumed by `c2f synth`)."""
     data = out / f"train_{Path(args.synth_config).stem}_{args.seed}"
-    transfer._c2f("synth", "--config", args.synth_config, "--out", str(data), "--scenes",
+    run_c2f("synth", "--config", args.synth_config, "--out", str(data), "--scenes",
          str(args.train_scenes), "--seed", str(args.seed), "--resolution", args.resolution,
          "--samples", str(args.samples), "--workers", str(args.workers), "--quiet")  # fmt: skip
     return data
@@ -89,7 +91,7 @@ def train(args, data: Path, folder: Path) -> dict:
     else:
         probe = folder / "probe"
         if not (probe / "metrics.csv").is_file():
-            transfer._c2f("train", *common, "--out", str(probe), "--max-steps", str(PROBE_STEPS),
+            run_c2f("train", *common, "--out", str(probe), "--max-steps", str(PROBE_STEPS),
                  "--val_every", "0")  # fmt: skip
         sps = seconds_per_step(probe)
         steps = max(PROBE_STEPS, int(args.minutes * 60 / sps))
@@ -99,7 +101,7 @@ def train(args, data: Path, folder: Path) -> dict:
         done = json.loads(record.read_text())
     else:
         t0 = time.perf_counter()
-        transfer._c2f("train", *common, "--out", str(run), "--max-steps", str(steps))
+        run_c2f("train", *common, "--out", str(run), "--max-steps", str(steps))
         done = {"steps": steps, "seconds": time.perf_counter() - t0, "seconds_per_step": sps}
         record.write_text(json.dumps(done))
     return done | final_validation(run)
