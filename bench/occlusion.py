@@ -37,7 +37,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from testing.benchtools import run_c2f, smoke_checkpoint  # noqa: E402
+from testing.benchtools import (  # noqa: E402
+    check_checkpoint_and_out,
+    run_c2f,
+    smoke_checkpoint,
+)
 
 SPLIT = "ladder"
 
@@ -106,14 +110,12 @@ def main(argv: list[str] | None = None) -> int:
         args.out = args.out or str(tmp / "out")
         args.checkpoint = smoke_checkpoint(tmp)
         args.ladders, args.resolution, args.samples, args.workers = 2, "96x72", 1, 1
-    if args.checkpoint is None or args.out is None:
-        print("--checkpoint and --out: required (or --smoke)", file=sys.stderr)
+    problem = check_checkpoint_and_out(args.checkpoint, args.out)
+    if problem:
+        print(problem, file=sys.stderr)
         return 2
     if args.ladders < 1:
         print(f"--ladders: expected an integer >= 1, got {args.ladders}", file=sys.stderr)
-        return 2
-    if not Path(args.checkpoint).is_file():
-        print(f"--checkpoint: {args.checkpoint} not found", file=sys.stderr)
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -31,7 +31,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from testing.benchtools import run_c2f, smoke_checkpoint  # noqa: E402
+from testing.benchtools import (  # noqa: E402
+    check_checkpoint_and_out,
+    run_c2f,
+    smoke_checkpoint,
+)
 
 #: set name -> synth preset (configs/synth/)
 SETS = {
@@ -140,8 +144,9 @@ def main(argv: list[str] | None = None) -> int:
         args.checkpoint = smoke_checkpoint(tmp)
         args.sets, args.levels, args.scenes = "in_domain,roll", "0", 1
         args.resolution, args.samples, args.workers = "64x48", 1, 1
-    if args.checkpoint is None or args.out is None:
-        print("--checkpoint and --out: required (or --smoke)", file=sys.stderr)
+    problem = check_checkpoint_and_out(args.checkpoint, args.out)
+    if problem:
+        print(problem, file=sys.stderr)
         return 2
     names = [s for s in args.sets.split(",") if s]
     unknown = [s for s in names if s not in SETS]
@@ -152,9 +157,6 @@ def main(argv: list[str] | None = None) -> int:
         args.levels = [int(x) for x in args.levels.split(",")]
     except ValueError:
         print(f"--levels: expected comma-separated integers, got {args.levels!r}", file=sys.stderr)
-        return 2
-    if not Path(args.checkpoint).is_file():
-        print(f"--checkpoint: {args.checkpoint} not found", file=sys.stderr)
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

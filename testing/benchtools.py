@@ -10,7 +10,7 @@ from pathlib import Path
 from testing.presets import REPO_ROOT, TINY_TRAIN
 from testing.toydata import write_toy_dataset
 
-__all__ = ["run_c2f", "smoke_checkpoint"]
+__all__ = ["check_checkpoint_and_out", "run_c2f", "smoke_checkpoint"]
 
 
 def run_c2f(*args: str) -> None:
@@ -20,6 +20,16 @@ def run_c2f(*args: str) -> None:
                          text=True)  # fmt: skip
     if out.returncode != 0:
         raise SystemExit(f"c2f {args[0]} failed ({out.returncode}):\n{out.stderr[-4000:]}")
+
+
+def check_checkpoint_and_out(checkpoint: str | None, out: str | None) -> str | None:
+    """The bad-input message for a bench's --checkpoint / --out, or None when both are usable
+    (--checkpoint an existing file, --out given)."""
+    if checkpoint is None or out is None:
+        return "--checkpoint and --out: required (or --smoke)"
+    if not Path(checkpoint).is_file():
+        return f"--checkpoint: {checkpoint} not found"
+    return None
 
 
 def smoke_checkpoint(folder: Path) -> str:

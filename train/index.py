@@ -29,7 +29,7 @@ import numpy as np
 from torch.utils.data import Sampler
 
 from posecore import records
-from train.config import DataConfig
+from train.config import DataConfig, DataSource
 
 __all__ = [
     "DataError",
@@ -128,12 +128,11 @@ def _val_splits(path: Path, val_split: str) -> list[str]:
     `<val_split>_*` split (e.g. val_L0 .. val_L3), sorted."""
     if not val_split:
         return []
-    found = sorted(
+    return sorted(
         d.name
         for d in path.iterdir()
         if d.is_dir() and (d.name == val_split or d.name.startswith(val_split + "_"))
     )
-    return found
 
 
 def _scan_split(
@@ -177,7 +176,7 @@ def _scan_split(
     return refs
 
 
-def _open_source(s, flag: str, weight: float) -> SourceIndex:
+def _open_source(s: DataSource, flag: str, weight: float) -> SourceIndex:
     """A DataSource's folder and dataset.json; DataError naming the flag and folder."""
     path = Path(s.path)
     if not (path / "dataset.json").is_file():
@@ -267,7 +266,7 @@ def build_index(cfg: DataConfig) -> TrainIndex:
     return TrainIndex(sources, cuboids, unit)
 
 
-def _val_source(s, cfg: DataConfig, cuboids: dict) -> SourceIndex:
+def _val_source(s: DataSource, cfg: DataConfig, cuboids: dict) -> SourceIndex:
     """A `data.val_sources` dataset: its validation splits' objects of the trained categories,
     translations scaled onto the trained cuboids (as build_index scales training sources)."""
     src = _open_source(s, "--val", 0.0)

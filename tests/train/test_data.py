@@ -264,6 +264,12 @@ def test_validation_list_is_the_same_for_every_seed(tiny_config, tmp_path):
     ]  # fmt: skip
     a, b = (r.val for r in runs)
     assert a["n_vertices"] == b["n_vertices"] > 0 and a["n_images"] == b["n_images"] > 0
-    index = build_index(tiny_config(seed=2).data)
+    index = build_index(tiny_config().data)
     assert _val_refs(index)  # the hold-out is not empty on the toy set
-    assert validation_keys(index, 3) == validation_keys(build_index(tiny_config(seed=0).data), 3)
+    # The hold-out is drawn from each image's scene folder name and id alone: the same images
+    # wherever the dataset lies (a copy elsewhere, another machine's path).
+    moved = tmp_path / "elsewhere" / "cars_copy"
+    shutil.copytree(tiny_config().data.sources[0].path, moved)
+    cfg = tiny_config()
+    cfg.data.sources = [DataSource(str(moved))]
+    assert _val_refs(build_index(cfg.data)) == _val_refs(index)
