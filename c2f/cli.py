@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train": ("train.cli:main", "train features and neural mesh models"),
     "infer": ("infer.cli:main", "coarse-to-fine 6D pose estimation on images"),
     "merge": ("infer.merge:main", "combine the shards of c2f infer --shard into one file"),
+    "pack": ("infer.pack:main", "a trained checkpoint as a model to run and ship (no optimiser)"),
     "calibrate": ("infer.calibrate:main", "fit estimate probabilities on held-out labelled images"),
     "eval": ("infer.evaluate:main", "score predictions against a dataset"),
     "viz": ("infer.landscape:viz_main", "plots: `c2f viz landscape` (the loss around a pose)"),

@@ -1,15 +1,16 @@
 """`c2f infer`: coarse-to-fine 6D pose estimation with a trained checkpoint.
 
-    c2f infer --checkpoint RUN/checkpoints/last.pt --input DIR|IMAGE --out PRED.json
+    c2f infer [--checkpoint RUN/checkpoints/last.pt] --input DIR|IMAGE --out PRED.json
               [--config configs/infer/X.yaml] [--viz DIR] [--device cpu|cuda|cuda:K]
               [--init generative|boxes] [--boxes FILE] [--no-multi-object]
               [--split S] [--K fx,fy,cx,cy | --fov DEG] [--bop-csv PATH]
               [--max-images N] [--shard I/N] [--trace TRACE.json]
 
---input is a dataset folder (dataset.json: every image of the split(s), with its K and, for
---viz and --init boxes, its ground truth), a folder of images, or one image (then the camera
-is --K, else --fov, else the EXIF focal length, else a 55-degree horizontal field of view, with
-a one-line notice per image: infer.intrinsics).
+Without --checkpoint the shipped car model runs (infer/models/car.pt, infer.shipped; a line on
+stderr names it). --input is a dataset folder (dataset.json: every image of the split(s), with
+its K and, for --viz and --init boxes, its ground truth), a folder of images, or one image (then
+the camera is --K, else --fov, else the EXIF focal length, else a 55-degree horizontal field of
+view, with a one-line notice per image: infer.intrinsics).
 --init boxes starts from 2D boxes instead of generative proposals (the paper's detector
 ablation): the ground truth's visible boxes of the dataset (an oracle detector), or --boxes, a
 JSON {"image key": {"category": [[x, y, w, h], ...]}} with keys "split/scene_id/im_id" or
@@ -168,7 +169,11 @@ def main(argv: list[str] | None = None) -> int:
     """Exit codes: 0 done, 2 bad input (nothing written), 1 a failed run (no image could be
     estimated, or an output could not be written), 130 interrupted (resumable)."""
     ap = argparse.ArgumentParser(prog="c2f infer", description=__doc__.splitlines()[0])
-    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument(
+        "--checkpoint",
+        help="a checkpoint or packed model (c2f pack); default: the shipped car model "
+        "(infer/models/car.pt, infer.shipped)",
+    )
     ap.add_argument("--input", required=True)
     ap.add_argument("--out", required=True, help="predictions JSON")
     ap.add_argument("--config", help="YAML preset (configs/infer/*.yaml)")
@@ -204,6 +209,13 @@ def main(argv: list[str] | None = None) -> int:
 
     partial = runs.partial_path(args.out)
     try:
+        if args.checkpoint is None:
+            from infer import shipped
+
+            args.checkpoint = str(shipped.default_model())
+            if not args.quiet:
+                print(f"c2f infer: no --checkpoint: the shipped model, "
+                      f"{shipped.describe(Path(args.checkpoint))}", file=sys.stderr)  # fmt: skip
         cfg, items, info, box_file = _prepare(args)
         index, count = args.shard
         mine = [i for i in range(len(items)) if i % count == index]

@@ -222,6 +222,8 @@ def train(
     saved = None
     if resume:
         saved = read_checkpoint(ckpt_path)
+        if "optimizer" not in saved:  # a packed model (c2f pack) keeps no optimiser state
+            raise ConfigError(f"{ckpt_path}: a packed model (c2f pack), not a run to --resume")
         check_resume_config(saved["config"], cfg, str(ckpt_path))
         old_steps = saved["config"]["optim"]["max_steps"]
         if old_steps != cfg.optim.max_steps:
