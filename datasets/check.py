@@ -15,8 +15,10 @@ What is checked, per file (each problem is a `Defect` naming the file, relative 
   scene_gt_c2f.json is the same pose as cam_R_m2c / cam_t_m2c (posecore.pascal3d, one K).
 * Masks: of the rgb's size; each visible mask inside its full mask; visible masks disjoint
   between the objects of an image; no mask file without an object.
-* Declared files: a depth EXR, depth PNG, full mask or visible mask that dataset.json's
-  `files` declares
+* Label maps (datasets.check_label_maps): NOCS re-projected through depth and pose equals the
+  stored NOCS; normals are unit vectors facing the camera.
+* Declared files: a depth EXR, depth PNG, full mask, visible mask or label map that
+  dataset.json's `files` declares
   (posecore.records.DatasetInfo.files) is required for every image / object: a missing one is
   a defect. Undeclared kinds (all of them for datasets written before `files` existed) are
   optional and checked where present; the summary says once, per kind, when a dataset has none
@@ -53,6 +55,7 @@ from typing import Any
 
 import numpy as np
 
+from datasets import check_label_maps
 from datasets.check_report import CheckReport, Defect
 from datasets.provenance import generator_chain, parse_level_bins, recorded_level_bins
 from posecore import records
@@ -88,6 +91,7 @@ _KIND_NAMES = {
     "depth_png": ("BOP depth PNGs", "image(s)"),
     "mask": ("amodal masks", "object(s)"),
     "mask_visib": ("visible masks", "object(s)"),
+    **check_label_maps.KIND_NAMES,
 }
 
 
@@ -334,6 +338,7 @@ class _Checker:
             return
         if size is not None:
             self._check_depth(scene, im, size, fr.camera.depth_scale)
+            check_label_maps.check_image(self, scene, fr, size)  # NOCS and normal maps
         H, W = (size[1], size[0]) if size else (None, None)
         owner = np.full((H, W), -1, dtype=np.int64) if size else None
         for gt_id, obj in enumerate(fr.objects):

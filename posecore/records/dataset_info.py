@@ -16,9 +16,11 @@ from posecore.records.fields import _field, _numbers
 from posecore.records.files import RecordError, atomic_write_json, read_json
 
 __all__ = [
+    "ALL_FILES",
     "CategoryInfo",
     "DatasetInfo",
     "IMAGE_FILES",
+    "LABEL_MAP_FILES",
     "ModelInfo",
     "RGB_AND_MASKS",
     "SCHEMA_VERSION",
@@ -61,6 +63,14 @@ class ModelInfo:
 #: mask.
 IMAGE_FILES = ("rgb", "depth", "depth_png", "mask", "mask_visib")
 
+#: The per-image label maps a dataset may declare besides (posecore.records.label_maps): NOCS
+#: (nocs/<im_id>.exr) and camera-frame surface normals (normal/<im_id>.exr); c2f synth writes
+#: them on request (config `label_maps`).
+LABEL_MAP_FILES = ("nocs", "normal")
+
+#: Every kind `files` may name, in the order it is written.
+ALL_FILES = IMAGE_FILES + LABEL_MAP_FILES
+
 
 #: What an image with labels and both masks but no depth has (`files` of such datasets).
 RGB_AND_MASKS = ("rgb", "mask", "mask_visib")
@@ -70,10 +80,11 @@ RGB_AND_MASKS = ("rgb", "mask", "mask_visib")
 class DatasetInfo:
     """The content of dataset.json.
 
-    files: the per-image files that EVERY image of the dataset has (a subset of IMAGE_FILES,
+    files: the per-image files that EVERY image of the dataset has (a subset of ALL_FILES,
     in that order, with "rgb"): "depth" = depth/<im_id>.exr, "depth_png" = depth/<im_id>.png
     (BOP, uint16, scaled by scene_camera.json's depth_scale), "mask" / "mask_visib" = one mask
-    per object of the image. A kind not listed may exist for some images or none. None = not
+    per object of the image, "nocs" / "normal" = nocs/<im_id>.exr / normal/<im_id>.exr
+    (posecore.records.label_maps). A kind not listed may exist for some images or none. None = not
     declared (a dataset.json written before the field existed, or by a writer that does not
     say): only the rgb is promised, exactly as for `("rgb",)`. Written to dataset.json only
     when declared, so older readers see the file they know.
@@ -99,17 +110,17 @@ class DatasetInfo:
 
 
 def check_files(files: Any, where: str) -> tuple[str, ...]:
-    """A `files` declaration as a tuple in IMAGE_FILES order; ValueError (naming `where`)
-    unless it is a list of distinct IMAGE_FILES names including "rgb"."""
+    """A `files` declaration as a tuple in ALL_FILES order; ValueError (naming `where`)
+    unless it is a list of distinct ALL_FILES names including "rgb"."""
     if isinstance(files, str) or not isinstance(files, list | tuple):
-        raise ValueError(f"{where}: expected a list of {list(IMAGE_FILES)}, got {files!r:.60}")
-    unknown = [f for f in files if f not in IMAGE_FILES]
+        raise ValueError(f"{where}: expected a list of {list(ALL_FILES)}, got {files!r:.60}")
+    unknown = [f for f in files if f not in ALL_FILES]
     if unknown or len(set(files)) != len(files) or "rgb" not in files:
         raise ValueError(
-            f"{where}: expected distinct names of {list(IMAGE_FILES)} including 'rgb', "
+            f"{where}: expected distinct names of {list(ALL_FILES)} including 'rgb', "
             f"got {list(files)!r:.80}"
         )
-    return tuple(f for f in IMAGE_FILES if f in files)
+    return tuple(f for f in ALL_FILES if f in files)
 
 
 def derived_files(
@@ -120,7 +131,7 @@ def derived_files(
     when the source declared nothing, since then nothing more than the rgb is known."""
     if source is None:
         return None
-    return tuple(f for f in IMAGE_FILES if f in source and f in written)
+    return tuple(f for f in ALL_FILES if f in source and f in written)
 
 
 def write_dataset_info(root: str | os.PathLike, info: DatasetInfo) -> None:

@@ -35,6 +35,7 @@ __all__ = [
     "read_rgb",
     "write_depth",
     "write_depth_png",
+    "write_exr_channels",
     "write_mask",
     "write_rgb",
 ]
@@ -224,29 +225,38 @@ def write_depth(path: str | os.PathLike, depth: np.ndarray) -> float:
     'Z' at `path` (a .exr name, exact) and as BOP's 16-bit depth PNG beside it (the same name
     with .png; write_depth_png at depth_scale_for(depth)). Returns the PNG's depth_scale,
     which write_scene_labels writes into scene_camera.json for that image."""
-    import OpenEXR  # local: only depth I/O needs it
-
     depth = np.asarray(depth, dtype=np.float32)
     if depth.ndim != 2:
         raise ValueError(f"depth: expected shape (H, W), got {depth.shape}")
     if not np.all(np.isfinite(depth)) or np.any(depth < 0):
         raise ValueError("depth: expected finite values >= 0 (0 = no surface)")
     path = Path(path)
+    write_exr_channels(path, {"Z": depth})
+    return write_depth_png(path.with_suffix(".png"), depth)
+
+
+def write_exr_channels(path: str | os.PathLike, channels: dict[str, np.ndarray]) -> None:
+    """Write float32 planes (H, W) as the named channels of a ZIP-compressed scanline EXR at
+    `path` (a .exr name), atomically. The depth EXR and the label maps
+    (posecore.records.label_maps) are written by it."""
+    import OpenEXR  # local: only EXR I/O needs it
+
+    path = Path(path)
     if path.suffix.lower() != ".exr":
         raise ValueError(f"path: expected a .exr file name, got {path.name}")
+    planes = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in channels.items()}
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".exr", dir=path.parent)
     os.close(fd)
     try:
         header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-        with OpenEXR.File(header, {"Z": np.ascontiguousarray(depth)}) as f:
+        with OpenEXR.File(header, planes) as f:
             f.write(tmp)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
-    return write_depth_png(path.with_suffix(".png"), depth)
 
 
 def read_depth(path: str | os.PathLike) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""Render passes: the exact label pass (object index + planar depth) and the RGB pass.
+"""Render passes: the exact label pass (object index + planar depth), optionally with the
+label maps' passes (object coordinates for NOCS, normals), and the RGB pass.
 
 Label pass (docs/blender.md "Exact labels"): 1 sample per pixel, pixel filter 0.01 px,
 an emission material override and no bounces, passes Z and Object Index, written to a
@@ -23,13 +24,24 @@ _OVERRIDE_NAME = "c2f_label_emission"
 _PLAIN_WORLD = "c2f_label_world"
 
 
+#: the view layer AOV that carries each hit's object coordinates in a label-maps pass
+_OBJECT_AOV = "c2f_object"
+_MAPS_OVERRIDE_NAME = "c2f_label_maps"
+
+
 @dataclass
 class LabelPass:
     """id_map (H, W) int32: pass_index of the front object (0 = background); depth (H, W)
-    float32 planar camera z in metres (0 = no surface)."""
+    float32 planar camera z in metres (0 = no surface). A label-maps pass (render_labels
+    with `maps`) adds, at the same rays: object_coords (H, W, 3) float32, the hit point in
+    its object's own mesh frame (Blender's object texture coordinates: before the object's
+    world matrix and scale), and normals_world (H, W, 3) float32, the unit shading normal in
+    world axes, turned towards the camera by Cycles; both 0 where there is no surface."""
 
     id_map: np.ndarray
     depth: np.ndarray
+    object_coords: np.ndarray | None = None
+    normals_world: np.ndarray | None = None
 
 
 #: GPU backends of Cycles in order of preference (OptiX: NVIDIA RTX cores; CUDA: any NVIDIA)
@@ -106,6 +118,25 @@ def _emission_override():
     return mat
 
 
+def _maps_override():
+    """The emission override of a label-maps pass plus an AOV output of the object texture
+    coordinates (each hit point in its object's mesh frame, exact: no interpolation)."""
+    mat = bpy.data.materials.get(_MAPS_OVERRIDE_NAME)
+    if mat is None:
+        mat = bpy.data.materials.new(_MAPS_OVERRIDE_NAME)
+        mat.use_nodes = True
+        nt = mat.node_tree
+        nt.nodes.clear()
+        em = nt.nodes.new("ShaderNodeEmission")
+        out = nt.nodes.new("ShaderNodeOutputMaterial")
+        nt.links.new(em.outputs["Emission"], out.inputs["Surface"])
+        coord = nt.nodes.new("ShaderNodeTexCoord")
+        aov = nt.nodes.new("ShaderNodeOutputAOV")
+        aov.aov_name = _OBJECT_AOV
+        nt.links.new(coord.outputs["Object"], aov.inputs["Color"])
+    return mat
+
+
 def _set_bounces(diffuse: int, glossy: int, transmission: int, transparent: int, total: int):
     c = bpy.context.scene.cycles
     c.diffuse_bounces, c.glossy_bounces = diffuse, glossy
@@ -121,22 +152,32 @@ def render_labels(
     height: int,
     world_from_cam: np.ndarray,
     only: list | None = None,
+    maps: tuple[str, ...] = (),
 ) -> LabelPass:
     """Render the label pass with the camera K at (width, height).
 
     Args:
         only: when given, the objects (bpy) that stay visible; every other mesh object is
             hidden for this pass (a full-silhouette pass of one object).
+        maps: label maps to add to this pass ("nocs": object coordinates through an AOV;
+            "normal": Cycles' normal pass); their passes are switched off again after it,
+            so the many passes of the occlusion search cost nothing more.
     """
     scene = bpy.context.scene
+    vl = scene.view_layers[0]
     set_camera(K, width, height, world_from_cam)
     scene.cycles.samples = 1
     scene.cycles.use_denoising = False
     scene.cycles.filter_width = 0.01
     scene.cycles.pixel_filter_type = "BOX"
     _set_bounces(0, 0, 0, 0, 0)
-    scene.view_layers[0].material_override = _emission_override()
-    scene.view_layers[0].world_override = _plain_world()
+    aov = None
+    if "nocs" in maps:
+        aov = vl.aovs.add()
+        aov.name, aov.type = _OBJECT_AOV, "COLOR"
+    vl.use_pass_normal = "normal" in maps
+    vl.material_override = _maps_override() if aov is not None else _emission_override()
+    vl.world_override = _plain_world()
     hidden = []
     if only is not None:
         keep = {o.name for o in only}
@@ -157,30 +198,45 @@ def render_labels(
     finally:
         for obj in hidden:
             obj.hide_render = False
-        scene.view_layers[0].material_override = None
-        scene.view_layers[0].world_override = None
-    return read_label_exr(exr_path, width, height)
+        vl.material_override = None
+        vl.world_override = None
+        vl.use_pass_normal = False
+        if aov is not None:
+            vl.aovs.remove(aov)
+    return read_label_exr(exr_path, width, height, maps)
 
 
-def read_label_exr(path: str, width: int, height: int) -> LabelPass:
-    """Object index and depth channels of a Blender multi-layer EXR (any part layout)."""
+def read_label_exr(path: str, width: int, height: int, maps: tuple[str, ...] = ()) -> LabelPass:
+    """Object index and depth channels of a Blender multi-layer EXR (any part layout), and
+    with `maps` the object-coordinate AOV ("nocs") and the normal pass ("normal")."""
     import OpenEXR
 
-    index = depth = None
+    channels: dict[str, np.ndarray] = {}
     with OpenEXR.File(path, separate_channels=True) as f:
         for part in f.parts:
             for name, ch in part.channels.items():
-                if name.endswith("Object Index.X") or name.endswith("IndexOB.X"):
-                    index = np.array(ch.pixels, dtype=np.float32)
-                elif name.endswith("Depth.Z"):
-                    depth = np.array(ch.pixels, dtype=np.float32)
+                channels[name.split(".", 1)[-1]] = np.array(ch.pixels, dtype=np.float32)
     os.remove(path)
+    index = channels.get("Object Index.X", channels.get("IndexOB.X"))
+    depth = channels.get("Depth.Z")
     if index is None or depth is None:
         raise RuntimeError(f"{path}: label EXR lacks the Object Index or Depth channel")
     if index.shape != (height, width):
         raise RuntimeError(f"{path}: expected {(height, width)} label pixels, got {index.shape}")
     depth[~np.isfinite(depth) | (depth >= 1e9)] = 0.0
-    return LabelPass(np.rint(index).astype(np.int32), depth)
+    out = LabelPass(np.rint(index).astype(np.int32), depth)
+    wanted = {"nocs": (f"{_OBJECT_AOV}.", "RGB"), "normal": ("Normal.", "XYZ")}
+    for kind in maps:
+        prefix, axes = wanted[kind]
+        names = [prefix + a for a in axes]
+        if not all(n in channels for n in names):
+            raise RuntimeError(f"{path}: label EXR lacks the {kind} channels {names}")
+        planes = np.stack([channels[n] for n in names], axis=-1)
+        if kind == "nocs":
+            out.object_coords = planes
+        else:
+            out.normals_world = planes
+    return out
 
 
 def render_rgb(

@@ -82,12 +82,14 @@ class SceneRenderer:
         self._collision_world = CollisionWorld()  # physical layouts: meshes kept between checks
 
     # ---------------------------------------------------------------- label passes
-    def label_pass(self, K=None, width=None, height=None, only=None) -> passes.LabelPass:
+    def label_pass(
+        self, K=None, width=None, height=None, only=None, maps: tuple[str, ...] = ()
+    ) -> passes.LabelPass:
         self.n_passes += 1
         path = os.path.join(self.tmpdir, f"labels_{self.n_passes}.exr")
         return passes.render_labels(
             path, self.K if K is None else K, width or self.W, height or self.H,
-            self.world_from_cam, only,
+            self.world_from_cam, only, maps,
         )  # fmt: skip
 
     def full_silhouette(self, gt_id: int) -> tuple[np.ndarray, int]:
@@ -385,13 +387,15 @@ def render_scene(
     image_format: str,
     threads: int = 1,
     device: str = "CPU",
+    label_maps: tuple[str, ...] = (),
 ) -> SceneResult:
     """Render, label and write one scene attempt: one image, or one per level of a ladder
     (spec.ladder: the targets' silhouettes are rendered once, each image's occluders placed
     with the others hidden, then the images rendered one after another in one scene, so that
     only the occluders differ). Returns ok=False when some image's requested levels were not
     met within spec.max_tries exact label passes (nothing is written then: a ladder is kept
-    whole or not at all)."""
+    whole or not at all). `label_maps` ("nocs", "normal"; config `label_maps`): one more
+    label pass per image gives those maps (_write_label_maps)."""
     timer = _Timer()
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="c2f_labels_") as tmpdir:
@@ -443,6 +447,10 @@ def render_scene(
                 t = time.perf_counter()
                 frames.append(_image_labels(tmp_scene, spec, r, im))
                 timer.add("write", t)
+                if label_maps:
+                    t = time.perf_counter()
+                    _write_label_maps(tmp_scene, r, im, tuple(label_maps))
+                    timer.add("label_maps", t)
             records.write_scene_labels(tmp_scene, frames)
         result.levels = [
             level_of(im.stats[o.gt_id].occ_ratio, spec.bins) for im in images for o in targets
@@ -577,6 +585,38 @@ def _image_labels(tmp_scene: Path, spec: SceneSpec, r: SceneRenderer, im: ImageL
         )
         objects.append(ObjectRecord(own.get(gid, o.obj_id), cam_from_obj, info, c2f))
     return FrameRecord(im.image, CameraRecord(r.K, 1.0, r.world_from_cam), objects)
+
+
+def _write_label_maps(
+    tmp_scene: Path, r: SceneRenderer, im: ImageLabels, maps: tuple[str, ...]
+) -> None:
+    """Write an image's NOCS and / or normal map (posecore.records.label_maps) from one more
+    label pass of it with those passes on: the same rays as its verified label pass (its ids
+    are checked to be the same, pixel for pixel), so the maps agree with the masks exactly.
+    NOCS: on the pixels of the image's targets (the role written for it), each normalised by
+    its category's cuboid in dataset.json; normals: wherever there is a surface."""
+    r.show_image(im.image)
+    lp = r.label_pass(maps=maps)
+    if not np.array_equal(lp.id_map, im.label_pass.id_map):
+        n = int((lp.id_map != im.label_pass.id_map).sum())
+        raise RuntimeError(f"label-maps pass of image {im.image}: {n} pixel id(s) differ")
+    if "nocs" in maps:
+        root = tmp_scene.parent.parent  # scene_transaction: beside DATASET/<split>/<scene_id>
+        if not (root / "dataset.json").is_file():
+            raise RuntimeError(f"label_maps nocs: no dataset.json in {root} (category cuboids)")
+        cats = records.read_dataset_info(root).categories
+        cuboids = {
+            o.gt_id + 1: (cats[o.category].cuboid_lower, cats[o.category].cuboid_upper)
+            for o in im.objects
+            if im.roles.get(o.gt_id, o.role) == "target"
+        }
+        assert lp.object_coords is not None
+        nocs = records.nocs_map(lp.id_map, lp.object_coords, cuboids)
+        records.write_label_map(records.nocs_path(tmp_scene, im.image), "nocs", nocs)
+    if "normal" in maps:
+        assert lp.normals_world is not None
+        normals = records.camera_normals(lp.normals_world, r.cam_from_world, lp.depth > 0)
+        records.write_label_map(records.normal_path(tmp_scene, im.image), "normal", normals)
 
 
 def render_bare(
