@@ -40,6 +40,40 @@ PASCAL3D_CATEGORIES: tuple[str, ...] = (
     "chair", "diningtable", "motorbike", "sofa", "train", "tvmonitor",
 )  # fmt: skip
 
+#: Each category's symmetry about its object frame's z axis (up, through the bounding-box
+#: centre), one of posecore.metrics.SYMMETRIES: what the renderer (synth) and the PASCAL3D+ /
+#: ObjectNet3D importers write into dataset.json, and so what `c2f eval` scores modulo. A
+#: category is symmetric only if every shape of its family is, as measured on the procedural
+#: shapes (synth/shapes/, 12 instances of each variant: 99th percentile of the distance from a
+#: turned copy's surface samples to the shape's own surface, per bounding-box diagonal, against
+#: 0.003-0.010 for no turn):
+#: - bottle "zinf": the wine, beer and water bottles are surfaces of revolution (any turn:
+#:   0.005-0.008); the square spirits bottle (a quarter of them) is not (0.033-0.049), but a
+#:   bottle is the textbook axis-symmetric category (PASCAL3D+'s CAD bottles too), so its
+#:   turn about z is not scored.
+#: - diningtable "none": rectangular, square, oval and trestle tables are z2 (0.005-0.008), but
+#:   a round table on three splayed legs is not (up to 0.22).
+#: - train "none": a metro is z2 (front and back alike, 0.006-0.011), the diesel, high-speed
+#:   and steam trains are not (0.04-0.09).
+#: - every other family: no shape is z2 (aeroplane 0.08-0.24, bicycle 0.08-0.21, boat
+#:   0.07-0.23, bus 0.02-0.14, car 0.04-0.13, chair 0.17-0.42, motorbike 0.05-0.16, sofa
+#:   0.10-0.28, tvmonitor 0.007-0.21).
+#: A dataset may say otherwise per category (synth config `symmetry`); categories outside this
+#: table are "none" (`default_symmetry`).
+CATEGORY_SYMMETRY: dict[str, str] = {
+    "aeroplane": "none", "bicycle": "none", "boat": "none", "bottle": "zinf",
+    "bus": "none", "car": "none", "chair": "none", "diningtable": "none",
+    "motorbike": "none", "sofa": "none", "train": "none", "tvmonitor": "none",
+}  # fmt: skip
+
+
+def default_symmetry(category: str) -> str:
+    """The symmetry dataset.json gets for `category` unless told otherwise:
+    CATEGORY_SYMMETRY's entry, "none" for a category outside the 12 (a user's or ObjectNet3D's
+    other categories: nothing known about them)."""
+    return CATEGORY_SYMMETRY.get(category, "none")
+
+
 #: PASCAL3D+'s viewport (pixels per focal unit); f = focal * viewport = 3000 px.
 PASCAL3D_VIEWPORT = 3000.0
 

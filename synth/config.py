@@ -17,7 +17,7 @@ from posecore.camera import MAX_IMAGE_SIDE
 from posecore.config import ConfigError, from_plain, option, read_yaml
 from posecore.config import to_plain as _to_plain
 from posecore.levels import DEFAULT_LEVEL_BINS
-from posecore.pascal3d import PASCAL3D_CATEGORIES
+from posecore.pascal3d import PASCAL3D_CATEGORIES, default_symmetry
 from synth.assets import backdrop_images, user_hdris
 
 # The 12 categories the built-in shape generators provide: posecore.pascal3d.PASCAL3D_CATEGORIES.
@@ -79,15 +79,26 @@ class SynthConfig:
         "any turn (easier to reach high levels)",
     )
     meshes: str | None = option(
-        None, "folder of user meshes (<root>/<category>/*.obj|ply|glb|off); null: built-in shapes"
+        None,
+        "folder of user meshes (<root>/<category>/*.obj|ply|glb|off); a category without a "
+        "folder there gets its built-in shapes (one notice line); null: built-in shapes",
     )
     mesh_settings: dict[str, dict[str, Any]] = option(
         {},
         "per-category axes and scale of user meshes: {category: {up_axis: +y, front_axis: +z, "
         "scale: 1.0, target_size: 4.5}} (synth.objects.MeshSettings fields)",
     )
+    symmetry: dict[str, Literal["none", "z2", "zinf"]] = option(
+        {},
+        "per-category symmetry about the object's up axis, written to dataset.json and so "
+        "scored modulo by c2f eval: {bottle: none} (none, z2: the same turned by pi, zinf: by "
+        "any angle); a category not named gets posecore.pascal3d.CATEGORY_SYMMETRY's "
+        "(bottle zinf, the others none)",
+    )
     instances_per_category: int = option(
-        8, "instances per category in the dataset's model pool (built-in shapes only)"
+        8,
+        "instances per category in the dataset's model pool (built-in shapes, also of a "
+        "category without a folder under `meshes`)",
     )
     occluder_categories: list[str] = option(
         ["bicycle", "bottle", "chair", "sofa", "tvmonitor"],
@@ -251,6 +262,14 @@ def validate(cfg: SynthConfig) -> None:
             f"instances_per_category: expected >= 1, got {cfg.instances_per_category}"
         )
     pair("targets_per_scene", cfg.targets_per_scene, lo=1, integer=True)
+    # An override for a category the dataset does not hold is a typo, not a no-op.
+    stray = sorted(set(cfg.symmetry) - set(cfg.categories) - set(cfg.occluder_categories))
+    if stray:
+        raise ConfigError(
+            f"symmetry: expected categories of this dataset (categories or "
+            f"occluder_categories: {sorted(set(cfg.categories) | set(cfg.occluder_categories))}), "
+            f"got {stray}"
+        )
     pair("fov_deg", cfg.fov_deg, lo=1.0)
     if cfg.fov_deg[1] >= 170:
         raise ConfigError(f"fov_deg: expected values < 170, got {list(cfg.fov_deg)}")
@@ -360,6 +379,12 @@ def recorded_config(plain: dict[str, Any]) -> dict[str, Any] | None:
     """A config recorded in a dataset.json, as `to_plain` would write it today: keys added
     since (e.g. the domain randomisation) take their defaults, which give the scenes of
     before. None when it no longer loads (a key since removed, a value now refused)."""
+def category_symmetry(cfg: SynthConfig, category: str) -> str:
+    """The symmetry dataset.json gets for `category`: the config's `symmetry` entry, else
+    posecore.pascal3d.default_symmetry (bottle zinf, the others none)."""
+    return cfg.symmetry.get(category, default_symmetry(category))
+
+
     try:
         return to_plain(from_plain(SynthConfig, plain, "dataset.json generator.config"))
     except ConfigError:

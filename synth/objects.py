@@ -215,11 +215,18 @@ class SkippedMesh:
 
 class UserMeshes(dict[str, list[Instance]]):
     """{category: [Instance, ...]} read by `load_user_meshes`, plus `skipped`: the files left
-    out (unreadable or empty), in reading order."""
+    out (unreadable or empty), in reading order, and `missing`: {category: the folder looked
+    for} of the requested categories without a folder (only with `missing_ok`)."""
 
-    def __init__(self, instances: Mapping[str, list[Instance]], skipped: Sequence[SkippedMesh]):
+    def __init__(
+        self,
+        instances: Mapping[str, list[Instance]],
+        skipped: Sequence[SkippedMesh],
+        missing: Mapping[str, Path] | None = None,
+    ):
         super().__init__(instances)
         self.skipped: tuple[SkippedMesh, ...] = tuple(skipped)
+        self.missing: dict[str, Path] = dict(missing or {})
 
 
 def _scene_parts(loaded) -> list[tuple[str, trimesh.Trimesh]]:
@@ -351,6 +358,7 @@ def load_user_meshes(
     *,
     categories: Iterable[str] | None = None,
     allow_unknown: bool = False,
+    missing_ok: bool = False,
 ) -> UserMeshes:
     """Read the user's meshes, one folder per category: `root/<category>/*.{obj,ply,glb,...}`.
 
@@ -366,14 +374,20 @@ def load_user_meshes(
         categories: the categories to read (each folder must exist); default: every folder
             under `root`.
         allow_unknown: accept category names outside CATEGORIES.
+        missing_ok: a requested category without a folder is left out of the result and
+            listed in its `missing` (the caller falls back to built-in shapes) instead of
+            being an error. A folder that exists is read as ever: without a readable mesh it
+            is still an error.
 
     Returns:
-        UserMeshes: {category: [Instance, ...]} with `.skipped`.
+        UserMeshes: {category: [Instance, ...]} with `.skipped` and `.missing`.
 
     Raises:
-        ValueError: naming the path, for a missing `root` or category folder, a category not in
-            CATEGORIES (unless `allow_unknown`), settings for a category that is not read, or a
-            category folder without a single readable mesh.
+        ValueError: naming the path, for a missing `root` or category folder (unless
+            `missing_ok`), a category not in CATEGORIES (unless `allow_unknown`), settings for
+            a category that is not read (with `missing_ok`, one without a folder too: settings
+            for it say a folder was meant), or a category folder without a single readable
+            mesh.
     """
     root = Path(root)
     if not root.is_dir():
@@ -388,6 +402,16 @@ def load_user_meshes(
             raise ValueError("categories: expected at least one category, got none")
     for category in names:
         _check_category(category, allow_unknown, root / category)
+    missing: dict[str, Path] = {}
+    if missing_ok:
+        missing = {c: root / c for c in names if not (root / c).is_dir()}
+        if isinstance(settings, Mapping) and set(settings) & set(missing):
+            meant = sorted(set(settings) & set(missing))
+            raise ValueError(
+                f"settings: given for {meant}, which have no folder "
+                f"({', '.join(str(missing[c]) for c in meant)})"
+            )
+        names = [c for c in names if c not in missing]
     if isinstance(settings, Mapping):
         extra = sorted(set(settings) - set(names))
         if extra:
@@ -416,7 +440,7 @@ def load_user_meshes(
                 f"category: no readable mesh in {root / category} ({len(files)} unreadable)"
             )
         out[category] = instances
-    return UserMeshes(out, skipped)
+    return UserMeshes(out, skipped, missing)
 
 
 # ---------------------------------------------------------------------------------------------

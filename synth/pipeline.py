@@ -39,7 +39,7 @@ from posecore.cuboid import cuboid_bounds
 from posecore.outputs import check_output_dir
 from posecore.records import CategoryInfo, DatasetInfo, ModelInfo
 from synth.assets import check_user_assets
-from synth.config import SynthConfig, recorded_config, to_plain
+from synth.config import SynthConfig, category_symmetry, recorded_config, to_plain
 from synth.obj_ids import SCALED_OBJ_ID_BASE
 from synth.objects import instance_surface_points
 from synth.pool import ModelPool, build_mesh, build_pool
@@ -178,7 +178,9 @@ def _write_pool_header(
         # their vertices alone would weight finely meshed parts (wheels) over large ones.
         points = instance_surface_points([build_mesh(e.source).instance for e in entries], 2000)
         lower, upper = cuboid_bounds(points)
-        categories[category] = CategoryInfo(lower.tolist(), upper.tolist())
+        # Its symmetry about z: the config's `symmetry`, else the one table (bottle zinf).
+        sym = category_symmetry(cfg, category)
+        categories[category] = CategoryInfo(lower.tolist(), upper.tolist(), symmetry=sym)
     models = {e.obj_id: ModelInfo(e.category, e.instance) for e in pool.entries.values()}
     models_info = {}
     for e in pool.entries.values():
@@ -535,6 +537,11 @@ def run(
     split_dir = out / split
     _clean_stale(split_dir, shard)
     index, count = shard
+    for category, folder in pool.fallback.items():  # once, here: the workers rebuild the pool
+        print(
+            f"c2f synth: no mesh folder {folder} for {category!r}: using its built-in shapes",
+            file=sys.stderr,
+        )
     summary_name = f"synth_summary_{split}_shard{index}of{count}.json"
     _remove_tmp_files(out, f".{summary_name}.*.tmp")
     _remove_tmp_files(out, ".dataset.json.*.tmp", min_age_s=60.0)

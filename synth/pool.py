@@ -2,8 +2,9 @@
 
 The pool is a pure function of the config and the base seed, so every worker process and every
 shard of a job array agrees on it: built-in categories get `instances_per_category` procedural
-instances each (seeds derived from the base seed), user meshes one entry per file, and generic
-occluder shapes a fixed set. Category cuboids (dataset.json) come from the instances used.
+instances each (seeds derived from the base seed), user meshes one entry per file (a category
+without a folder under `meshes` gets its built-in instances, the same as without `meshes`), and
+generic occluder shapes a fixed set. Category cuboids (dataset.json) come from the instances used.
 """
 
 from __future__ import annotations
@@ -99,10 +100,13 @@ def _build_mesh_cached(
 
 
 class ModelPool:
-    """All models of a dataset, keyed by obj_id; `skipped` lists unreadable user meshes."""
+    """All models of a dataset, keyed by obj_id; `skipped` lists unreadable user meshes,
+    `fallback` {category: the folder looked for} the target categories that had no folder
+    under `meshes` and so got their built-in shapes."""
 
-    def __init__(self, entries: list[PoolEntry], skipped: tuple = ()):
+    def __init__(self, entries: list[PoolEntry], skipped: tuple = (), fallback: dict | None = None):
         self.skipped = tuple(skipped)
+        self.fallback: dict[str, Path] = dict(fallback or {})
         self.entries = {e.obj_id: e for e in entries}
         self.by_category: dict[str, list[PoolEntry]] = {}
         for e in entries:
@@ -148,34 +152,50 @@ def build_pool(cfg: SynthConfig, base_seed: int) -> ModelPool:
     when it starts, once per `restart_every` scenes."""
     entries: list[PoolEntry] = []
     skipped: tuple = ()
-    obj_id = 1
-    if cfg.meshes is None:
-        for ci, category in enumerate(cfg.categories):
-            for k in range(cfg.instances_per_category):
-                seed = int(np.random.SeedSequence([base_seed, 7919, ci, k]).generate_state(1)[0])
-                src = builtin_source(cfg, category, seed)
-                entries.append(_entry(obj_id, category, f"{category}_{k:03d}", src))
-                obj_id += 1
-    else:
+    user: dict[str, list[Instance]] = {}
+    fallback: dict[str, Path] = {}
+    if cfg.meshes is not None:
         # Reads every file once (corrupt ones are skipped with a warning and counted) and
-        # fails early on a missing folder or a category without a readable mesh.
-        from synth.objects import MeshSettings, load_user_meshes
+        # fails early on a folder without a readable mesh. A category without a folder falls
+        # back to its built-in shapes (the caller prints the notice: workers build the pool
+        # too); one without built-in shapes cannot.
+        from synth.objects import CATEGORIES, MeshSettings, load_user_meshes
 
         settings = {c: MeshSettings(**d) for c, d in cfg.mesh_settings.items()}
-        user = load_user_meshes(
-            cfg.meshes, settings or None, categories=list(cfg.categories), allow_unknown=True
+        read = load_user_meshes(
+            cfg.meshes,
+            settings or None,
+            categories=list(cfg.categories),
+            allow_unknown=True,
+            missing_ok=True,
         )
-        skipped = user.skipped
-        for category in cfg.categories:
+        skipped, user, fallback = read.skipped, dict(read), read.missing
+        for category, folder in fallback.items():
+            if category not in CATEGORIES:
+                raise ValueError(
+                    f"category: no folder for {category!r}: missing {folder}, and {category!r} "
+                    f"has no built-in shapes to fall back to (built-in: {list(CATEGORIES)})"
+                )
+    obj_id = 1
+    for ci, category in enumerate(cfg.categories):
+        if category in user:
             as_json = json.dumps(cfg.mesh_settings.get(category, {}), sort_keys=True)
             for inst in user[category]:
-                path = Path(cfg.meshes) / category / inst.name
+                path = Path(cfg.meshes or "") / category / inst.name
                 src = MeshSource("user", category, path=str(path), settings=as_json)
                 entries.append(_entry(obj_id, category, inst.name, src))
                 obj_id += 1
+            continue
+        # Built-in shapes, seeded as without `meshes`: a fallback category gets the very
+        # instances a built-in-only dataset of the same seed has.
+        for k in range(cfg.instances_per_category):
+            seed = int(np.random.SeedSequence([base_seed, 7919, ci, k]).generate_state(1)[0])
+            src = builtin_source(cfg, category, seed)
+            entries.append(_entry(obj_id, category, f"{category}_{k:03d}", src))
+            obj_id += 1
     for ci, category in enumerate(cfg.occluder_categories):
-        if category in cfg.categories and cfg.meshes is None:
-            continue  # already in the pool as a target category
+        if category in cfg.categories and category not in user:
+            continue  # already in the pool as a built-in target category
         for k in range(OCCLUDER_INSTANCES):
             seed = int(np.random.SeedSequence([base_seed, 104729, ci, k]).generate_state(1)[0])
             src = builtin_source(cfg, category, seed)
@@ -186,4 +206,4 @@ def build_pool(cfg: SynthConfig, base_seed: int) -> ModelPool:
             src = MeshSource("generic", GENERIC_CATEGORY, seed=base_seed * 31 + k, shape=shape)
             entries.append(_entry(obj_id, GENERIC_CATEGORY, f"{shape}_{k}", src))
             obj_id += 1
-    return ModelPool(entries, skipped)
+    return ModelPool(entries, skipped, fallback)

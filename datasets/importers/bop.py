@@ -212,6 +212,9 @@ def import_bop(
     cats = {}
     for cat, vs in sorted(verts_by_cat.items()):
         lo, hi = cuboid_bounds(vs, coverage=0.99)
+        # symmetry stays "none", whatever the name (posecore.pascal3d's table is not applied):
+        # a BOP model's frame is its dataset's own, its z axis not the object's up axis
+        # through the cuboid centre, so "zinf" about it would score the wrong turns.
         cats[cat] = CategoryInfo(cuboid_lower=lo.tolist(), cuboid_upper=hi.tolist())
     generator = {"name": "c2f import bop", "config": config, "seed": None, "splits": stage.splits}
     info = DatasetInfo(name=root.name, length_unit="m", categories=cats, models=models)

@@ -86,7 +86,7 @@ from datasets.importers.common import (
 from datasets.importers.pascal3d_record import AnnotationError, _number, load_record
 from posecore import records
 from posecore.cuboid import cuboid_bounds
-from posecore.pascal3d import PASCAL3D_VIEWPORT, Viewpoint, to_cam_from_obj
+from posecore.pascal3d import PASCAL3D_VIEWPORT, Viewpoint, default_symmetry, to_cam_from_obj
 from posecore.records import C2FInfo, CameraRecord, CategoryInfo, FrameRecord, ObjectRecord
 
 PASCAL3D_SUBSETS = ("imagenet", "pascal")
@@ -245,7 +245,8 @@ def write_models_and_info(
 ) -> None:
     """models/obj_*.ply (BOP mm: one CAD unit = 1000), models_info.json and dataset.json with
     each category's cuboid (the shortest per-axis interval holding 99% of the vertices of all
-    its CAD models, docs/method.md section 2). `with_models=False` rewrites dataset.json only."""
+    its CAD models, docs/method.md section 2) and symmetry (posecore.pascal3d.default_symmetry:
+    bottle zinf, the others none). `with_models=False` rewrites dataset.json only."""
     infos = {}
     cats = {}
     mdl = {}
@@ -258,7 +259,13 @@ def write_models_and_info(
             mdl[obj_id] = records.ModelInfo(cat, table.instance(cat, cad))
         mdl[table.obj_id(cat, None)] = records.ModelInfo(cat, "")
         lower, upper = cuboid_bounds([v for v, _ in table.models[cat].values()], coverage=0.99)
-        cats[cat] = CategoryInfo(cuboid_lower=lower.tolist(), cuboid_upper=upper.tolist())
+        # The symmetry from the one table (bottle: zinf). It is about z, which is up in
+        # PASCAL3D+'s and ObjectNet3D's CAD frames, so the table's axis is the models' axis.
+        cats[cat] = CategoryInfo(
+            cuboid_lower=lower.tolist(),
+            cuboid_upper=upper.tolist(),
+            symmetry=default_symmetry(cat),
+        )
     if with_models:
         records.write_models_info(out, infos)
     records.write_dataset_info(
