@@ -255,13 +255,6 @@ def validate(cfg: SynthConfig) -> None:
     unknown = [c for c in cfg.occluder_categories if c not in PASCAL3D_CATEGORIES]
     if unknown:
         raise ConfigError(f"occluder_categories: unknown {unknown}")
-    if cfg.textures is not None and not Path(cfg.textures).is_dir():
-        raise ConfigError(f"textures: folder not found: {cfg.textures}")
-    if cfg.instances_per_category < 1:
-        raise ConfigError(
-            f"instances_per_category: expected >= 1, got {cfg.instances_per_category}"
-        )
-    pair("targets_per_scene", cfg.targets_per_scene, lo=1, integer=True)
     # An override for a category the dataset does not hold is a typo, not a no-op.
     stray = sorted(set(cfg.symmetry) - set(cfg.categories) - set(cfg.occluder_categories))
     if stray:
@@ -270,6 +263,13 @@ def validate(cfg: SynthConfig) -> None:
             f"occluder_categories: {sorted(set(cfg.categories) | set(cfg.occluder_categories))}), "
             f"got {stray}"
         )
+    if cfg.textures is not None and not Path(cfg.textures).is_dir():
+        raise ConfigError(f"textures: folder not found: {cfg.textures}")
+    if cfg.instances_per_category < 1:
+        raise ConfigError(
+            f"instances_per_category: expected >= 1, got {cfg.instances_per_category}"
+        )
+    pair("targets_per_scene", cfg.targets_per_scene, lo=1, integer=True)
     pair("fov_deg", cfg.fov_deg, lo=1.0)
     if cfg.fov_deg[1] >= 170:
         raise ConfigError(f"fov_deg: expected values < 170, got {list(cfg.fov_deg)}")
@@ -370,6 +370,12 @@ def validate(cfg: SynthConfig) -> None:
         raise ConfigError("occlusion.category_occluder_share: expected a share in [0, 1]")
 
 
+def category_symmetry(cfg: SynthConfig, category: str) -> str:
+    """The symmetry dataset.json gets for `category`: the config's `symmetry` entry, else
+    posecore.pascal3d.default_symmetry (bottle zinf, the others none)."""
+    return cfg.symmetry.get(category, default_symmetry(category))
+
+
 def to_plain(cfg: SynthConfig) -> dict[str, Any]:
     """The config as plain JSON/YAML data (tuples -> lists, int keys -> str)."""
     return _to_plain(cfg)
@@ -379,12 +385,6 @@ def recorded_config(plain: dict[str, Any]) -> dict[str, Any] | None:
     """A config recorded in a dataset.json, as `to_plain` would write it today: keys added
     since (e.g. the domain randomisation) take their defaults, which give the scenes of
     before. None when it no longer loads (a key since removed, a value now refused)."""
-def category_symmetry(cfg: SynthConfig, category: str) -> str:
-    """The symmetry dataset.json gets for `category`: the config's `symmetry` entry, else
-    posecore.pascal3d.default_symmetry (bottle zinf, the others none)."""
-    return cfg.symmetry.get(category, default_symmetry(category))
-
-
     try:
         return to_plain(from_plain(SynthConfig, plain, "dataset.json generator.config"))
     except ConfigError:

@@ -534,14 +534,14 @@ def run(
     device = probe_device(device)
     pool = build_pool(cfg, base_seed)
     prepare_out(out, cfg, pool, base_seed, split)
-    split_dir = out / split
-    _clean_stale(split_dir, shard)
-    index, count = shard
     for category, folder in pool.fallback.items():  # once, here: the workers rebuild the pool
         print(
             f"c2f synth: no mesh folder {folder} for {category!r}: using its built-in shapes",
             file=sys.stderr,
         )
+    split_dir = out / split
+    _clean_stale(split_dir, shard)
+    index, count = shard
     summary_name = f"synth_summary_{split}_shard{index}of{count}.json"
     _remove_tmp_files(out, f".{summary_name}.*.tmp")
     _remove_tmp_files(out, ".dataset.json.*.tmp", min_age_s=60.0)
