@@ -20,31 +20,40 @@ object whose resampled full mask is too coarse to agree with its exact label
 (`posecore.imageops.mask_fidelity` below `MIN_MASK_FIDELITY`, c2f check's IoU threshold: thin
 parts, slivers at the border and small objects, the more so the more a copy enlarges) keeps
 its masks but loses its label in that copy (unlabelled, its augment record says
-`label_dropped`); a copy whose target would lose it is not made. Both are counted in the
+`label_dropped`); a copy whose target would lose it is not made. Then every label left must
+pass c2f check's own projection test against the copy's full mask
+(`datasets.derived_labels.ProjectionTest`, check's one definition), or is dropped the same way:
+this catches a silhouette resampled off the canvas (an empty mask) whose model still reaches
+into the frame, while a neighbour moved wholly off the canvas (empty mask, empty projection)
+keeps its exact label. A copy whose target has more than MAX_TARGET_TRUNCATION of its
+silhouette out of frame (its estimated trunc_ratio) is not made either. All are counted in the
 summary.
 
 The distance range is camera-independent, in one of two forms:
 
-* `--range A,B` (default 4,32, the reference's setting): reference distances, i.e. distances
-  as they would be under a camera of focal `--ref-focal` (default 3000 px, PASCAL3D+'s):
-  d = d_ref * f / ref_focal with f = sqrt(fx fy) of the image, in the dataset's length units.
-  Right for PASCAL3D+-scaled data (CAD units, f = 3000).
+* `--range A,B`: reference distances, i.e. distances as they would be under a camera of focal
+  `--ref-focal` (default 3000 px, PASCAL3D+'s): d = d_ref * f / ref_focal with f = sqrt(fx fy)
+  of the image, in the dataset's length units. The default (4,32, the reference's setting) for
+  datasets in PASCAL3D+ / ObjectNet3D CAD units, the only ones it fits: on a metric synthetic
+  set it puts every target at a quarter to two metres, more than half out of frame.
 * `--size-range A,B`: apparent sizes, a = f D / (d W): the category cuboid's diameter D
   (dataset.json) seen at distance d, over the image width W (the definition `c2f synth` uses
   for apparent_size); independent of camera, length unit and category. Distances
-  d = f D / (a W) for a in [A, B]; the bins are equal in distance, as in the reference.
+  d = f D / (a W) for a in [A, B]; the bins are equal in distance, as in the reference. The
+  default (DEFAULT_SIZE_RANGE, 0.1,0.8) for datasets in metres.
 
 Output: a dataset in our format; dataset.json is the input's with this command as generator
-(resolved options, seed, source, the level bins used) and `files` the input's less depth;
+(resolved options, seed, source, the level bins used) and `files` the input's;
 models/ are hard-linked (or copied). Output scene ids are the input's; images are numbered 0,
 1, ... per scene in the order (source image, target, bin). Each copy's scene_gt_c2f entries
 carry `augment` {src_split, src_scene_id, src_im_id, src_gt_id, target_gt_id, bin, distance
 (the target's, under the source's K), s, seed, center}; the copy is regenerated alone from its
-seed (distances from the object's seed, the texture from [seed, bin]). Depth is not written (a
-2D edit). Masks are resampled with the image (posecore.imageops, by coverage); scene_gt_info,
-occ_ratio, level (in the bins the source recorded) and occluders are recomputed from them;
-trunc_ratio is estimated from the source's (the part of the silhouette outside the source image
-counts as outside).
+seed (distances from the object's seed, the texture from [seed, bin]). Depth, where the source
+has it, is kept exact (`zoom_depth`: a change of camera keeps each surface's planar depth; 0
+over the texture fill). Masks are resampled with the image (posecore.imageops, by coverage);
+scene_gt_info, occ_ratio, level (in the bins the source recorded) and occluders are recomputed
+from them; trunc_ratio is estimated from the source's (the part of the silhouette outside the
+source image counts as outside).
 """
 
 from __future__ import annotations
@@ -87,6 +96,7 @@ from datasets.derive import (
     write_header_last,
     write_image_files,
 )
+from datasets.derived_labels import ProjectionTest
 from posecore import pascal3d, records
 from posecore.cuboid import diagonal
 from posecore.imageops import LabelledImage, mask_fidelity, scale_augment, stratified_uniform
@@ -100,8 +110,23 @@ __all__ = ["MIN_MASK_FIDELITY", "AugmentConfig", "AugmentSummary", "distance_bou
 #: An object's label is kept in a copy only where the estimated IoU of its resampled full mask
 #: with its true silhouette (posecore.imageops.mask_fidelity) reaches c2f check's threshold.
 MIN_MASK_FIDELITY = MIN_IOU
+#: The reference's distance range (PASCAL3D+ CAD units at focal 3000 px), the default for
+#: datasets in CAD units.
+REFERENCE_RANGE = (4.0, 32.0)
+CAD_UNITS = ("pascal3d_cad_unit", "objectnet3d_cad_unit")
+#: The default apparent sizes (cuboid diameter over image width) of datasets in metres: the
+#: reference's 8:1 ratio of distances, the largest copy's cuboid diagonal within the width.
+DEFAULT_SIZE_RANGE = (0.1, 0.8)
+#: A copy whose target has more than this share of its silhouette outside the frame
+#: (trunc_ratio, estimated from the source's) is not made: it would teach mostly texture.
+MAX_TARGET_TRUNCATION = 0.5
 #: Why a label or a copy is dropped (summary lines).
 _COARSE = "full mask too coarse after resampling (mask_fidelity < MIN_MASK_FIDELITY)"
+_OFF_MASK = "the label does not project onto its full mask in the copy (c2f check's test)"
+_TRUNCATED = (
+    f"the target more than {MAX_TARGET_TRUNCATION:.0%} out of frame (a --range or --size-range "
+    "too near for the dataset's units and cameras?)"
+)
 
 
 @dataclass
@@ -110,8 +135,9 @@ class AugmentConfig:
 
     #: copies per labelled target object: one per equal bin of the distance range.
     scales: int = 14
-    #: reference distances [A, B] (length units, at focal `ref_focal`); used unless size_range.
-    distance_range: tuple[float, float] = (4.0, 32.0)
+    #: reference distances [A, B] (length units, at focal `ref_focal`); None: by the dataset's
+    #: length unit (`resolve_range`).
+    distance_range: tuple[float, float] | None = None
     #: apparent sizes [A, B] (cuboid diameter over image width); replaces distance_range.
     size_range: tuple[float, float] | None = None
     #: the focal (pixels) at which distance_range is expressed (PASCAL3D+: 3000).
@@ -133,6 +159,20 @@ class AugmentConfig:
                 raise InputError(f"{arg}: expected 0 < A < B, got {pair!r}")
         if self.seed < 0:
             raise InputError(f"--seed: expected an integer >= 0, got {self.seed!r}")
+        if self.distance_range is not None and self.size_range is not None:
+            raise InputError("--range, --size-range: expected one of them, got both")
+
+    def resolve_range(self, length_unit: str) -> AugmentConfig:
+        """This config with its distance range made explicit: without either range, the
+        reference's `--range 4,32` at `--ref-focal 3000` for a dataset in PASCAL3D+ /
+        ObjectNet3D CAD units (the setting it was chosen for), else (metres: synthetic and
+        BOP sets, whose objects at 4-32 x f / 3000 m would fill far more than the frame)
+        `--size-range` DEFAULT_SIZE_RANGE, apparent sizes independent of unit and camera."""
+        if self.distance_range is not None or self.size_range is not None:
+            return self
+        if length_unit in CAD_UNITS:
+            return dataclasses.replace(self, distance_range=REFERENCE_RANGE)
+        return dataclasses.replace(self, size_range=DEFAULT_SIZE_RANGE)
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -153,10 +193,18 @@ class AugmentSummary:
     skipped_objects: Counter = field(default_factory=Counter)
     #: copies not made, by reason.
     skipped_copies: Counter = field(default_factory=Counter)
-    #: labels of non-target objects dropped in copies (the objects kept unlabelled).
+    #: labels of non-target objects dropped in copies (the objects kept unlabelled): masks too
+    #: coarse, and labels that c2f check's projection test refuses in the copy.
     dropped_labels: int = 0
+    dropped_off_mask: int = 0
     failed_scenes: list[str] = field(default_factory=list)
     seconds: float = 0.0
+
+    @property
+    def nothing_written(self) -> bool:
+        """Targets were found but every copy was dropped: a failed run (exit 1; the reasons
+        are in the summary), not a dataset to train on."""
+        return self.targets > 0 and self.copies == 0
 
     def format(self) -> str:
         lines = [
@@ -173,6 +221,13 @@ class AugmentSummary:
                 f"  {self.dropped_labels} label(s) of other objects dropped in copies (kept "
                 f"unlabelled, with their masks): {_COARSE}"
             )
+        if self.dropped_off_mask:
+            lines.append(
+                f"  {self.dropped_off_mask} label(s) of other objects dropped in copies (kept "
+                f"unlabelled, with their masks): {_OFF_MASK}"
+            )
+        if self.nothing_written:
+            lines.append("  no copy of any target was made: nothing to train on")
         for msg in self.failed_scenes[:10]:
             lines.append(f"  scene skipped: {msg}")
         if len(self.failed_scenes) > 10:
@@ -200,6 +255,8 @@ def distance_bounds(
     """
     f = image_focal(K)
     if cfg.size_range is None:
+        if cfg.distance_range is None:
+            raise ValueError("cfg: no range (AugmentConfig.resolve_range first)")
         lo, hi = cfg.distance_range
         return lo * f / cfg.ref_focal, hi * f / cfg.ref_focal
     if diameter is None or not diameter > 0:
@@ -287,6 +344,49 @@ def _copy_objects(
     return objs
 
 
+def zoom_depth(depth: np.ndarray, s: float, src_uv: np.ndarray, dst_uv: np.ndarray) -> np.ndarray:
+    """The depth (H, W) metres of a copy made by `posecore.imageops.zoom` with the same s,
+    src_uv, dst_uv (the copy's K' = A K, poses kept).
+
+    Planar depth is a camera-frame Z, which a change of intrinsics keeps: a copy pixel u' sees
+    the surface its pre-image u = src + s (u' - dst) saw in the source, at the same depth. So
+    each copy pixel takes the depth of the source pixel nearest its pre-image (the pixel the
+    copy's masks and rgb are sampled around; nearest, never blended, so no depth between a
+    foreground and a background surface is made up), and 0 (no depth) where the pre-image is
+    outside the source image (the texture fill).
+    """
+    H, W = depth.shape
+    off = np.asarray(src_uv, np.float64) - s * np.asarray(dst_uv, np.float64)
+    out = np.zeros_like(depth)
+    idx = []
+    for n, o in ((H, off[1]), (W, off[0])):
+        i = np.floor(s * np.arange(n, dtype=np.float64) + o + 0.5).astype(np.int64)
+        idx.append((i, (i >= 0) & (i < n)))
+    (ri, rv), (ci, cv) = idx
+    out[np.ix_(rv, cv)] = depth[np.ix_(ri[rv], ci[cv])]
+    return out
+
+
+def _drop_failing_labels(
+    img: LabelledImage, objects: list[ObjectRecord], info: DatasetInfo, test: ProjectionTest
+) -> tuple[LabelledImage, list[int]]:
+    """`img` without the labels that c2f check's projection test refuses against the copy's
+    full masks (datasets.derived_labels), and their indices; masks kept."""
+    if img.masks is None:
+        return img, []
+    poses = list(img.cam_from_obj)
+    dropped = []
+    for j, (T, m) in enumerate(zip(poses, img.masks, strict=True)):
+        o = objects[j]
+        if T is not None and m is not None:
+            if not test.passes(o.obj_id, c2f_or_default(o, info), T, img.K, m):
+                poses[j] = None
+                dropped.append(j)
+    if not dropped:
+        return img, []
+    return dataclasses.replace(img, cam_from_obj=poses), dropped
+
+
 def _drop_coarse_labels(img: LabelledImage, s: float) -> tuple[LabelledImage, list[int]]:
     """`img` without the labels of objects whose full mask is too coarse after resampling
     with distance factor s (MIN_MASK_FIDELITY), and their indices. Masks are kept: they are
@@ -310,8 +410,11 @@ def augment_image(
     cfg: AugmentConfig,
     textures: TextureSource,
     summary: AugmentSummary,
-) -> list[tuple[LabelledImage, list[ObjectRecord]]]:
-    """All copies of one source image: [(copy, its object records)], in (target, bin) order."""
+    test: ProjectionTest,
+) -> list[tuple[LabelledImage, list[ObjectRecord], np.ndarray | None]]:
+    """All copies of one source image: [(copy, its object records, its depth (H, W) metres or
+    None when the source has none)], in (target, bin) order. `cfg` has its range resolved
+    (AugmentConfig.resolve_range); `test` is c2f check's projection test on the dataset."""
     img = src.image
     diameters = _category_diameters(info)
     level_bins = source_level_bins(info)
@@ -350,7 +453,10 @@ def augment_image(
             if gt_id in dropped:
                 summary.skipped_copies[f"the target's {_COARSE}"] += 1
                 continue
-            summary.dropped_labels += len(dropped)
+            aug, off_mask = _drop_failing_labels(aug, src.frame.objects, info, test)
+            if gt_id in off_mask:
+                summary.skipped_copies[f"{_OFF_MASK} for the target"] += 1
+                continue
             meta = {
                 "src_split": src.split,
                 "src_scene_id": src.scene_id,
@@ -363,7 +469,15 @@ def augment_image(
                 "center": cfg.center,
             }
             objs = _copy_objects(src, aug, info, s, src_uv, dst_uv, meta, level_bins)
-            out.append((aug, objs))
+            target_c2f = objs[gt_id].c2f
+            trunc = target_c2f.trunc_ratio if target_c2f is not None else None
+            if trunc is not None and trunc > MAX_TARGET_TRUNCATION:
+                summary.skipped_copies[_TRUNCATED] += 1
+                continue
+            summary.dropped_labels += len(dropped)
+            summary.dropped_off_mask += len(off_mask)
+            depth = None if src.depth is None else zoom_depth(src.depth, s, src_uv, dst_uv)
+            out.append((aug, objs, depth))
     return out
 
 
@@ -380,6 +494,7 @@ def run(
     src, out = Path(src), Path(out)
     cfg.validate()
     info = check_input_dataset(src)
+    cfg = cfg.resolve_range(info.length_unit)
     splits = resolve_splits(src, cfg.splits)
     check_output(src, out, overwrite)
     if cfg.size_range is not None:
@@ -387,13 +502,14 @@ def run(
             if not np.all(np.subtract(c.cuboid_upper, c.cuboid_lower) > 0):
                 raise InputError(f"--size-range: category {name!r} has an empty cuboid")
     summary = AugmentSummary()
+    test = ProjectionTest(src, info)
     out.mkdir(parents=True, exist_ok=True)
     copy_models(src, out)
     for split in splits:
         scenes = records.list_scenes(src, split)
         for scene in tqdm(scenes, desc=f"augment {split}", unit="scene", disable=not progress):
             try:
-                n = _augment_scene(scene, out, split, info, cfg, textures, summary)
+                n = _augment_scene(scene, out, split, info, cfg, textures, summary, test)
             except (records.RecordError, OSError) as exc:
                 warnings.warn(f"skipping scene {scene}: {exc}", stacklevel=1)
                 summary.failed_scenes.append(f"{scene}: {exc}")
@@ -402,7 +518,8 @@ def run(
                 summary.scenes_written += 1
                 summary.copies += n
     config = {**cfg.to_dict(), "textures": textures.description}
-    written = ("rgb", "mask", "mask_visib")  # depth is not written: a 2D edit
+    # Depth too, wherever the source has it (zoom_depth: a change of camera keeps it exact).
+    written = records.IMAGE_FILES
     write_header_last(out, src, info, "augment", config, cfg.seed, written)
     summary.seconds = time.perf_counter() - t0
     return summary
@@ -416,6 +533,7 @@ def _augment_scene(
     cfg: AugmentConfig,
     textures: TextureSource,
     summary: AugmentSummary,
+    test: ProjectionTest,
 ) -> int:
     """Write the copies of one input scene as one output scene, atomically; returns how many
     images it holds (0: no labelled target, nothing written)."""
@@ -426,9 +544,10 @@ def _augment_scene(
             for frame in frames:
                 source = read_image(split, scene, frame)
                 summary.images += 1
-                for image, objs in augment_image(source, info, cfg, textures, summary):
+                copies = augment_image(source, info, cfg, textures, summary, test)
+                for image, objs, depth in copies:
                     im_id = len(new_frames)
-                    write_image_files(tmp, im_id, image, source.ext)
+                    write_image_files(tmp, im_id, image, source.ext, depth)
                     camera = records.CameraRecord(image.K.copy(), frame.camera.depth_scale)
                     new_frames.append(FrameRecord(im_id, camera, objs))
             if not new_frames:
@@ -458,19 +577,20 @@ def _parser() -> argparse.ArgumentParser:
     rng = p.add_mutually_exclusive_group()
     rng.add_argument(
         "--range",
-        default="4,32",
         help="reference distances A,B at focal --ref-focal, in the dataset's length units "
-        "(default 4,32: the reference's PASCAL3D+ setting)",
+        "(default for datasets in PASCAL3D+ / ObjectNet3D CAD units: 4,32, the reference's "
+        "setting)",
     )
     rng.add_argument(
         "--size-range",
-        help="apparent sizes A,B instead: category cuboid diameter over image width",
+        help="apparent sizes A,B instead: category cuboid diameter over image width (default "
+        f"for datasets in metres: {DEFAULT_SIZE_RANGE[0]:g},{DEFAULT_SIZE_RANGE[1]:g})",
     )
     p.add_argument(
         "--ref-focal",
         type=float,
-        default=PASCAL3D_VIEWPORT,
-        help="focal (px) of --range (default 3000)",
+        default=None,
+        help="focal (px) of --range (default 3000); alone, it selects --range 4,32",
     )
     p.add_argument(
         "--no-center",
@@ -490,11 +610,14 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _augment(args: argparse.Namespace) -> AugmentSummary:
+    distance_range = parse_pair(args.range, "--range") if args.range else None
+    if distance_range is None and args.ref_focal is not None and not args.size_range:
+        distance_range = REFERENCE_RANGE
     cfg = AugmentConfig(
         scales=args.scales,
-        distance_range=parse_pair(args.range, "--range"),
+        distance_range=distance_range,
         size_range=parse_pair(args.size_range, "--size-range") if args.size_range else None,
-        ref_focal=args.ref_focal,
+        ref_focal=PASCAL3D_VIEWPORT if args.ref_focal is None else args.ref_focal,
         center=not args.no_center,
         seed=args.seed,
         splits=args.split,

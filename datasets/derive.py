@@ -24,6 +24,7 @@ import numpy as np
 import posecore
 from datasets.provenance import parse_level_bins, recorded_level_bins
 from posecore import outputs, records
+from posecore.conventions import METRES_PER_BOP_UNIT
 from posecore.imageops import LabelledImage
 from posecore.levels import DEFAULT_LEVEL_BINS
 from posecore.records import C2FInfo, DatasetInfo, FrameRecord
@@ -36,9 +37,10 @@ class InputError(ValueError):
 
 def run_command(command: str, parser: argparse.ArgumentParser, argv, work: Callable) -> int:
     """Parse `argv` with `parser` and run `work(args)` (returning a summary with `format()` and
-    `failed_scenes`) under the exit-code rule of docs/design.md, "Command line": 2 bad input
-    (an InputError: one line on stderr, nothing written), 1 a failed run (an OSError such as a
-    full disk, or scenes that failed), 0 done. `command` names the subcommand in messages."""
+    `failed_scenes`, optionally `nothing_written`) under the exit-code rule of docs/design.md,
+    "Command line": 2 bad input (an InputError: one line on stderr, nothing written), 1 a
+    failed run (an OSError such as a full disk, scenes that failed, or nothing written), 0
+    done. `command` names the subcommand in messages."""
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help or a usage error, already printed by argparse
@@ -52,7 +54,8 @@ def run_command(command: str, parser: argparse.ArgumentParser, argv, work: Calla
         print(f"c2f {command}: failed: {' '.join(str(exc).split())}", file=sys.stderr)
         return 1
     print(summary.format())
-    return 1 if summary.failed_scenes else 0
+    # a run that wrote no image at all (augment: every copy dropped) failed too
+    return 1 if summary.failed_scenes or getattr(summary, "nothing_written", False) else 0
 
 
 # --------------------------------------------------------------------------- seeds
@@ -168,10 +171,35 @@ class SourceImage:
     frame: FrameRecord
     image: LabelledImage
     ext: str  # the rgb file's extension, kept for the output (".png" or ".jpg")
+    #: planar depth (H, W) float32 metres, 0 = none; None when the image has no depth file
+    depth: np.ndarray | None = None
+
+
+def read_depth_of(
+    scene: Path, im_id: int, shape: tuple[int, int], depth_scale: float
+) -> np.ndarray | None:
+    """The planar depth (H, W) float32 metres (0 = none) of one image: its EXR, else its BOP
+    PNG times `depth_scale` (scene_camera.json's, mm per unit); None without either
+    (RecordError when one is unreadable or of another size than `shape`)."""
+    exr = records.depth_path(scene, im_id)
+    png = records.depth_png_path(scene, im_id)
+    if exr.is_file():
+        depth, where = records.read_depth(exr), exr
+    elif png.is_file():
+        mm = records.read_depth_png(png).astype(np.float64) * depth_scale
+        depth, where = (mm * METRES_PER_BOP_UNIT).astype(np.float32), png
+    else:
+        return None
+    if depth.shape != tuple(shape):
+        raise records.RecordError(
+            f"{where}: expected depth of shape {tuple(shape)}, got {depth.shape}"
+        )
+    return depth
 
 
 def read_image(split: str, scene: Path, frame: FrameRecord) -> SourceImage:
-    """Read the rgb of `frame` and every mask file that exists (RecordError when unreadable)."""
+    """Read the rgb of `frame`, every mask file that exists and its depth (`read_depth_of`;
+    RecordError when unreadable)."""
     path = records.find_rgb(scene, frame.im_id)
     rgb = records.read_rgb(path)
     H, W = rgb.shape[:2]
@@ -189,7 +217,8 @@ def read_image(split: str, scene: Path, frame: FrameRecord) -> SourceImage:
         visib if any(m is not None for m in visib) else None,
     )
     ext = ".jpg" if path.suffix.lower() in (".jpg", ".jpeg") else ".png"
-    return SourceImage(split, int(scene.name), frame, image, ext)
+    depth = read_depth_of(scene, frame.im_id, (H, W), frame.camera.depth_scale)
+    return SourceImage(split, int(scene.name), frame, image, ext, depth)
 
 
 def mask_of(masks: list[np.ndarray | None] | None, i: int) -> np.ndarray | None:
@@ -262,9 +291,14 @@ def is_target(obj: records.ObjectRecord) -> bool:
 # --------------------------------------------------------------------------- writing
 
 
-def write_image_files(scene_tmp: Path, im_id: int, image: LabelledImage, ext: str) -> None:
-    """Write rgb/<im_id><ext> and the masks that exist (mask/, mask_visib/) of one image."""
+def write_image_files(
+    scene_tmp: Path, im_id: int, image: LabelledImage, ext: str, depth: np.ndarray | None = None
+) -> None:
+    """Write rgb/<im_id><ext>, the masks that exist (mask/, mask_visib/) of one image and its
+    depth (H, W) metres when given (depth/<im_id>.exr and BOP's .png: records.write_depth)."""
     records.write_rgb(records.rgb_path(scene_tmp, im_id, ext), image.rgb)
+    if depth is not None:
+        records.write_depth(records.depth_path(scene_tmp, im_id), depth)
     for visible, masks in ((False, image.masks), (True, image.masks_visib)):
         if masks is None:
             continue

@@ -35,8 +35,9 @@ occluders recomputed; scene_gt_c2f `occlude` {level, bg_occ_ratio, pasted_ratio,
 bg_in_bin, seed, tries, cutouts (names of the pasted cut-outs)}. Every source image is written
 at every level: the random stream of an image derives from (seed, level, split, scene, image),
 never from the processing order, and an image whose objects cannot reach the bins keeps its
-best try, counted in the summary. Depth is not written (a 2D edit): dataset.json declares the
-input's `files` less depth, and records the level bins its levels are in (the input's).
+best try, counted in the summary. Depth is kept where the input has it, 0 (no depth) under the
+pasted occluders, which are 2D cut-outs without a surface (`occluded_depth`); dataset.json
+declares the input's `files` and records the level bins its levels are in (the input's).
 A one-image dataset without `--occluders` is refused (cut-outs come from other images).
 The cut-out pools are in `datasets.cutouts`.
 """
@@ -527,6 +528,15 @@ class OccludeSummary:
         return "\n".join(lines)
 
 
+def occluded_depth(depth: np.ndarray | None, res: OccludedImage) -> np.ndarray | None:
+    """The depth (H, W) metres of an occluded image: the source's, and 0 (no depth) under the
+    pasted occluders, whose surfaces (2D cut-outs) have none. Exact wherever it is not 0:
+    the camera and the scene behind the pastes are the source's. None without source depth."""
+    if depth is None:
+        return None
+    return np.where(res.occluder, np.float32(0.0), depth).astype(np.float32)
+
+
 def _objects_after(
     src: SourceImage,
     res: OccludedImage,
@@ -587,7 +597,7 @@ def _occlude_scene(
             res = occlude_image(src, info, cuts, cfg, seed)
             objs = _objects_after(src, res, info, cfg.level, source_level_bins(info))
             image = dataclasses.replace(src.image, rgb=res.rgb, masks_visib=res.masks_visib)
-            write_image_files(tmp, frame.im_id, image, src.ext)
+            write_image_files(tmp, frame.im_id, image, src.ext, occluded_depth(src.depth, res))
             records.write_mask(occluder_mask_path(tmp, frame.im_id), res.occluder)
             camera = records.CameraRecord(
                 frame.camera.K.copy(), frame.camera.depth_scale, frame.camera.world_from_cam
@@ -649,9 +659,9 @@ def run(
                 warnings.warn(f"skipping scene {scene}: {exc}", stacklevel=1)
                 summary.failed_scenes.append(f"{scene}: {exc}")
     config = {**cfg.to_dict(), "occluders": str(occluders) if occluders else "dataset"}
-    # mask/ is copied, mask_visib/ recomputed for every object that has one; depth is not
-    # written (a 2D edit: the pasted occluders have none).
-    written = ("rgb", "mask", "mask_visib")
+    # mask/ is copied, mask_visib/ recomputed for every object that has one, depth kept where
+    # the source has it (occluded_depth).
+    written = records.IMAGE_FILES
     write_header_last(out, src, info, f"occlude-l{cfg.level}", config, cfg.seed, written)
     summary.seconds = time.perf_counter() - t0
     return summary

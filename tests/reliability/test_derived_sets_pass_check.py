@@ -12,24 +12,34 @@ bpy-rendered scene (the issue's reproduction) runs under the bpy and slow marker
 from __future__ import annotations
 
 import dataclasses
+import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from datasets import augment, occlude_2d
 from datasets.check import MIN_IOU, run_check
 from datasets.check import main as check_main
+from datasets.derived_labels import ProjectionTest
 from datasets.provenance import parse_level_bins
 from posecore import records
+from posecore.imageops import mask_fidelity
 from posecore.levels import level_of
 from testing import box_dataset as fx
 
-#: Ranges of `c2f augment`: mild (s about 0.3-1.2 on the crowd), strong enlargement (s down to
-#: 0.08: thin slivers and small boxes lose their labels), and apparent sizes without centring.
-AUGMENTS = {
-    "range": ["--range", "3,12"],
-    "enlarge": ["--range", "6,60"],
-    "size-no-center": ["--size-range", "0.15,0.9", "--no-center"],
+#: The derived-set commands (issue #27, class 7), one row each: `c2f augment` at a mild range
+#: (s about 0.3-1.2 on the crowd), strong enlargement (s down to 0.08: thin slivers and small
+#: boxes lose their labels, neighbours move off the canvas), apparent sizes without centring,
+#: its default range (a metric set: --size-range 0.1,0.8), and `c2f occlude` at each level.
+ROWS = {
+    "augment-range": ["augment", "--range", "3,12"],
+    "augment-enlarge": ["augment", "--range", "6,60"],
+    "augment-size-no-center": ["augment", "--size-range", "0.15,0.9", "--no-center"],
+    "augment-default": ["augment"],
+    "occlude-1": ["occlude", "--level", "1"],
+    "occlude-2": ["occlude", "--level", "2"],
+    "occlude-3": ["occlude", "--level", "3"],
 }
 
 
@@ -55,53 +65,148 @@ def _objects(root: Path):
                 yield scene, fr, gt_id, o
 
 
-@pytest.mark.parametrize("name", sorted(AUGMENTS))
-def test_augment_output_passes_check(source, tmp_path, capsys, name):
-    out = tmp_path / "aug"
-    args = ["--in", str(source), "--out", str(out), "--scales", "4", "--seed", "3", "--quiet"]
-    assert augment.main(args + AUGMENTS[name]) == 0
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    """c2f check's IoU: 1.0 when both are empty (nothing to disagree about)."""
+    union = int((a | b).sum())
+    return float((a & b).sum() / union) if union else 1.0
+
+
+def _derive(row: str, source: Path, out: Path) -> int:
+    command, *extra = ROWS[row]
+    args = ["--in", str(source), "--out", str(out), "--seed", "3", "--quiet", *extra]
+    if command == "augment":
+        return augment.main([*args, "--scales", "4"])
+    return occlude_2d.main([*args, "--tries", "6"])
+
+
+@pytest.mark.parametrize("row", sorted(ROWS))
+def test_derived_set_passes_check_and_keeps_labels(source, tmp_path, capsys, row):
+    """Each row: exit 0; `c2f check` passes; the output declares the source's files, depth
+    included, and its depth is exact; a label is dropped only where check's projection test
+    (recomputed here by rendering the box afresh) or the mask's fidelity refuses it, and kept
+    everywhere else, neighbours moved wholly off the canvas included."""
+    out = tmp_path / "out"
+    assert _derive(row, source, out) == 0
     summary = capsys.readouterr().out
     report = _check_ok(out, capsys)
-    assert "no depth in this dataset" in report  # a 2D edit writes none, and says so
-    assert records.read_dataset_info(out).files == records.RGB_AND_MASKS
-    crowd_scene = records.scene_dir(out, "train", 2)
-    labelled_others = dropped = 0
-    for scene, fr, gt_id, o in _objects(out):
-        meta = o.c2f.extra["augment"]
-        assert records.mask_path(scene, fr.im_id, gt_id).is_file()  # masks for every object
-        assert records.mask_path(scene, fr.im_id, gt_id, visible=True).is_file()
-        if gt_id == meta["target_gt_id"]:
-            assert o.cam_from_obj is not None  # a copy is made only with its target's label
-        elif o.cam_from_obj is None:
-            assert meta["label_dropped"] is True and o.c2f.viewpoint is None
-            dropped += 1
-        elif scene == crowd_scene:
-            labelled_others += 1
-    # The neighbours keep exact labels: most of them are still labelled (and passed check).
-    assert labelled_others >= 20, labelled_others
+    assert "no depth" not in report
+    assert records.read_dataset_info(out).files == records.IMAGE_FILES
+    src_frames = {
+        (int(sc.name), fr.im_id): fr
+        for sc in records.list_scenes(source, "train")
+        for fr in records.read_scene_labels(sc)
+    }
+    is_augment = row.startswith("augment")
+    kept_off_canvas = dropped = labelled_crowd = 0
+    for scene in records.list_scenes(out, "train"):
+        for fr in records.read_scene_labels(scene):
+            H, W = fx.HEIGHT, fx.WIDTH
+            depth = records.read_depth(records.depth_path(scene, fr.im_id))
+            if is_augment:
+                src_im = fr.objects[0].c2f.extra["augment"]["src_im_id"]
+                src_fr = src_frames[(int(scene.name), src_im)]
+                src_scene = records.scene_dir(source, "train", int(scene.name))
+                src_depth = records.read_depth(records.depth_path(src_scene, src_im))
+                # Exact: each pixel's depth is the source's at the nearest pixel of its
+                # pre-image through the two written cameras, u = K K'^-1 u' (0 off the source).
+                uv1 = np.stack([*np.meshgrid(np.arange(W), np.arange(H)), np.ones((H, W))], -1)
+                pre = uv1 @ (src_fr.camera.K @ np.linalg.inv(fr.camera.K)).T
+                cols, rows = (np.floor(pre[..., i] + 0.5).astype(int) for i in (0, 1))
+                inside = (cols >= 0) & (cols < W) & (rows >= 0) & (rows < H)
+                want = np.where(inside, src_depth[rows.clip(0, H - 1), cols.clip(0, W - 1)], 0)
+                assert (depth == want).mean() > 0.999, row  # ties at .5 may round either way
+                # And against the boxes rendered afresh under the copy's K: equal but within
+                # half a source pixel of a surface's slope or edge.
+                K1 = fr.camera.K
+                renders = [fx.render_box(o.cam_from_obj, K1, H, W) for o in src_fr.objects]
+                zs = np.stack([np.where(m, z, np.inf) for m, z in renders]).min(0)
+                ref = np.where(np.isfinite(zs), zs, 0.0)
+                both = (depth > 0) & (ref > 0)
+                rel = np.abs(depth[both] - ref[both]) / ref[both]
+                assert both.any() and np.median(rel) < 5e-3, (row, np.median(rel))
+            else:
+                src_scene = records.scene_dir(source, "train", int(scene.name))
+                src_depth = records.read_depth(records.depth_path(src_scene, fr.im_id))
+                pasted = records.read_mask(occlude_2d.occluder_mask_path(scene, fr.im_id))
+                np.testing.assert_array_equal(depth, np.where(pasted, 0, src_depth))
+            for gt_id, o in enumerate(fr.objects):
+                full = records.read_mask(records.mask_path(scene, fr.im_id, gt_id), (H, W))
+                assert records.mask_path(scene, fr.im_id, gt_id, visible=True).is_file()
+                if not is_augment:
+                    assert o.cam_from_obj is not None  # occlude keeps every label
+                    continue
+                meta = o.c2f.extra["augment"]
+                src_o = src_frames[(int(scene.name), meta["src_im_id"])].objects[gt_id]
+                proj, _ = fx.render_box(src_o.cam_from_obj, fr.camera.K, H, W)
+                keepable = _iou(proj, full) >= MIN_IOU and mask_fidelity(full, meta["s"]) >= MIN_IOU
+                if o.cam_from_obj is None:
+                    assert not keepable, (row, scene.name, fr.im_id, gt_id)
+                    assert meta["label_dropped"] is True and o.c2f.viewpoint is None
+                    assert gt_id != meta["target_gt_id"]  # a copy is made only with its target
+                    dropped += 1
+                    continue
+                np.testing.assert_array_equal(o.cam_from_obj, src_o.cam_from_obj)
+                kept_off_canvas += int(not full.any() and not proj.any())
+                labelled_crowd += int(gt_id != meta["target_gt_id"] and int(scene.name) == 2)
+                if keepable:
+                    continue
+                # Kept though the estimate says coarse: only where check's test passes it.
+                assert mask_fidelity(full, meta["s"]) < MIN_IOU and _iou(proj, full) >= MIN_IOU
+    if row == "augment-enlarge":
+        # The neighbours keep exact labels (the wrong fix of session 12 fell to 8 here),
+        # those moved wholly off the canvas included.
+        assert labelled_crowd >= 20 and kept_off_canvas > 0, (labelled_crowd, kept_off_canvas)
     if dropped:
-        assert f"{dropped} label(s) of other objects dropped" in summary
+        assert "label(s) of other objects dropped" in summary
+    if row == "augment-default":
+        config = records.read_dataset_info(out).generator["config"]
+        assert config["size_range"] == list(augment.DEFAULT_SIZE_RANGE)
+        assert config["distance_range"] is None
+        assert "out of frame" not in summary  # the default fits a metric set's targets
     figures = run_check(out).projections
     assert figures and min(score for _, score in figures) >= MIN_IOU
 
 
-@pytest.mark.parametrize("level", [1, 2, 3])
-def test_occlude_output_passes_check(source, tmp_path, capsys, level):
-    out = tmp_path / f"occ{level}"
-    assert occlude_2d.main(["--in", str(source), "--out", str(out), "--level", str(level),
-                            "--seed", "4", "--quiet"]) == 0  # fmt: skip
-    capsys.readouterr()
-    _check_ok(out, capsys)
-    assert records.read_dataset_info(out).files == records.RGB_AND_MASKS
-    n_labelled = sum(o.cam_from_obj is not None for *_, o in _objects(out))
-    assert n_labelled == sum(o.cam_from_obj is not None for *_, o in _objects(source))
+def test_a_label_is_dropped_only_where_its_projection_meets_an_empty_mask(source):
+    """Check's own test (datasets.derived_labels.ProjectionTest), known answers: a box whose
+    mask is empty while its pose projects into the frame is refused (the issue's model IoU
+    0.000); the same empty mask with the box moved wholly out of frame is accepted (both
+    empty), as is the box's own rendered mask."""
+    test = ProjectionTest(source, records.read_dataset_info(source))
+    scene = records.scene_dir(source, "train", 0)
+    fr = records.read_scene_labels(scene)[0]
+    o = fr.objects[0]
+    K = fr.camera.K
+    own = records.read_mask(records.mask_path(scene, 0, 0))
+    empty = np.zeros_like(own)
+    assert test.passes(o.obj_id, o.c2f, o.cam_from_obj, K, own)
+    assert not test.passes(o.obj_id, o.c2f, o.cam_from_obj, K, empty)
+    off = o.cam_from_obj.copy()
+    off[0, 3] += 10.0 * off[2, 3]  # far to the right of the frame, same depth
+    assert not fx.render_box(off, K, *own.shape)[0].any()
+    assert test.passes(o.obj_id, o.c2f, off, K, empty)
+    shifted = np.roll(own, 8, axis=1)  # a mask off by 8 pixels: IoU well below 0.9
+    assert not test.passes(o.obj_id, o.c2f, o.cam_from_obj, K, shifted)
+
+
+def test_the_reference_range_on_a_metric_set_makes_no_copy_out_of_frame(source, tmp_path, capsys):
+    """`--range 4,32` (PASCAL3D+'s, at focal 3000) on the metric crowd puts its boxes at 0.3-2
+    m under a 200 px focal: copies more than half out of frame, which are not made (counted)."""
+    out = tmp_path / "out"
+    args = ["--in", str(source), "--out", str(out), "--scales", "4", "--range", "4,32", "--quiet"]
+    assert augment.main(args) == 0
+    summary = capsys.readouterr().out
+    assert re.search(r"\d+ copies not made: the target more than 50% out of frame", summary)
+    for *_, gt_id, o in _objects(out):
+        if gt_id == o.c2f.extra["augment"]["target_gt_id"]:
+            assert o.c2f.trunc_ratio <= augment.MAX_TARGET_TRUNCATION
 
 
 def test_occlude_of_augment_passes_check(source, tmp_path, capsys):
     """Derived from derived: the levels stay in the bins the chain recorded."""
     aug, occ = tmp_path / "aug", tmp_path / "occ"
     assert augment.main(["--in", str(source), "--out", str(aug), "--scales", "2",
-                         "--range", "3,12", "--quiet"]) == 0  # fmt: skip
+                         "--quiet"]) == 0  # fmt: skip
     args = ["--in", str(aug), "--out", str(occ), "--level", "2", "--tries", "4", "--quiet"]
     assert occlude_2d.main(args) == 0
     capsys.readouterr()
@@ -127,7 +232,7 @@ def test_derived_levels_use_the_source_bins(source, tmp_path, capsys):
     _check_ok(src, capsys)
     aug, occ = tmp_path / "aug", tmp_path / "occ"
     assert augment.main(["--in", str(src), "--out", str(aug), "--scales", "2",
-                         "--range", "3,12", "--quiet"]) == 0  # fmt: skip
+                         "--quiet"]) == 0  # fmt: skip
     assert occlude_2d.main(["--in", str(src), "--out", str(occ), "--level", "3", "--quiet"]) == 0
     capsys.readouterr()
     for out in (aug, occ):
