@@ -48,11 +48,12 @@ from infer.args import add_device_argument, check_device, iter_inputs
 # the file's model lives in infer.calibration (the predictor reads it there); re-exported here
 # because a calibration is this command's product
 from infer.calibration import FEATURES, SCHEMA, Calibration, default_path, features
+from infer.matching import detection_labels, frame_labels
 from posecore import records
-from posecore.cuboid import add_keypoints, diagonal
+from posecore.cuboid import add_keypoints
 
 __all__ = ["FEATURES", "SCHEMA", "Calibration", "default_path", "detection_labels", "features",
-           "fit", "main"]  # fmt: skip
+           "fit", "frame_labels", "main"]  # fmt: skip
 
 #: the L2 penalty's weight on the summed log loss (scikit-learn's default, C = 1)
 L2_PENALTY = 0.5
@@ -100,20 +101,6 @@ def fit(X: np.ndarray, y: np.ndarray, fitted_on: dict | None = None) -> Calibrat
     return Calibration(mean.tolist(), std.tolist(), w.tolist(), b, {**(fitted_on or {}), **summary})
 
 
-def detection_labels(
-    estimates, targets: list[np.ndarray], keypoints: np.ndarray, symmetry: str = "none"
-) -> list[int]:
-    """1 for each estimate (in the given order, best first) that claims a target under the
-    eval's matching gate (infer.evaluate.match_to_targets, at the category's diameter), else 0.
-    estimates: objects with .cam_from_obj (4, 4); targets: cam_from_obj (4, 4) each."""
-    from infer.evaluate import match_to_targets
-
-    diameter = diagonal(keypoints.min(0), keypoints.max(0))
-    claims = match_to_targets([e.cam_from_obj for e in estimates], targets, keypoints, diameter,
-                              symmetry)  # fmt: skip
-    return [0 if j is None else 1 for j in claims]
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="c2f calibrate", description=__doc__.splitlines()[0])
     ap.add_argument("--checkpoint", required=True)
@@ -159,12 +146,8 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as exc:  # RecordError too
             print(f"c2f calibrate: {path}: {exc}; nothing written", file=sys.stderr)
             return 2
-        for cat in {e.category for e in ests} & set(kps):
-            mine = [e for e in ests if e.category == cat]
-            targets = [o.cam_from_obj for o in frame.objects
-                       if (o.c2f is None or o.c2f.role == "target")
-                       and info.category_of(o.obj_id) == cat]  # fmt: skip
-            y += detection_labels(mine, targets, kps[cat], info.categories[cat].symmetry)
+        for _cat, mine, labels in frame_labels(ests, frame, info, kps):
+            y += labels
             X += [features(e.extra) for e in mine]
         if not args.quiet:
             print(f"[calibrate] {i + 1}/{len(items)} images, {len(y)} estimates", file=sys.stderr)

@@ -78,7 +78,9 @@ from pathlib import Path
 import numpy as np
 
 from infer import predictions as preds
+from infer.matching import frame_labels, match_to_targets
 from infer.paths import check_output_file, check_overlaps
+from infer.reliability import plot_reliability, reliability
 from posecore import metrics, records
 from posecore.cuboid import add_keypoints, diagonal
 
@@ -172,6 +174,7 @@ def evaluate(
     dets: dict[str, list[metrics.Detection]] = defaultdict(list)
     gts: dict[str, list[tuple[metrics.GroundTruth, int | None]]] = defaultdict(list)
     ladder_levels: dict[tuple[str, int], set[int]] = defaultdict(set)
+    calibration: list[tuple[float, int]] = []  # (probability, detection label) per estimate
     for sp in splits:
         for scene in records.list_scenes(gt_root, sp):
             for frame in records.read_scene_labels(scene):
@@ -182,6 +185,7 @@ def evaluate(
                     matched += _evaluate_frame(
                         key, frame, requested, by_image[key], info, kps, sym, dets, gts
                     )
+                    calibration += _probability_labels(by_image[key], frame, info, kps)
 
     def ap(cat: str, level: int | None = None, add: AddThreshold = add_thr) -> float:
         """The category's AP; with a level, on the images holding a target of that level,
@@ -229,7 +233,20 @@ def evaluate(
     ladder = ladder_curve(matched, ladder_levels)
     if ladder is not None:
         result["ladder"] = ladder
+    if calibration:
+        p, y = np.array(calibration, float).reshape(-1, 2).T
+        result["calibration"] = reliability(p, y)
     return records.finite_or_none(result)
+
+
+def _probability_labels(im, frame, info, kps) -> list[tuple[float, int]]:
+    """(probability, detection label) of each estimate of one image that has a probability
+    (infer.reliability; labels as c2f calibrate's, estimates in order of score)."""
+    objs = sorted((o for o in im.objects if o.probability is not None), key=lambda o: -o.score)
+    out = []
+    for _cat, mine, labels in frame_labels(objs, frame, info, kps):
+        out += [(float(o.probability), lab) for o, lab in zip(mine, labels, strict=True)]
+    return out
 
 
 def check_poses(images: list[preds.ImagePrediction], pred_path: str | Path) -> None:
@@ -300,30 +317,6 @@ def _evaluate_frame(key, frame, requested, im, info, kps, sym, dets, gts) -> lis
 
 def _level(o: records.ObjectRecord) -> int | None:
     return o.c2f.level if o.c2f is not None else None
-
-
-def match_to_targets(
-    pred_poses, gt_poses, keypoints, max_add: float, symmetry: str = "none"
-) -> list[tuple[int, float] | None]:
-    """The matching gate of the module docstring: predictions (cam_from_obj (4, 4) each, best
-    confidence first) claim in turn the nearest unclaimed ground truth (cam_from_obj (4, 4)
-    each) by ADD, when that ADD is below max_add (dataset units). Returns, per prediction,
-    (index of the ground truth it claimed, that ADD), or None (a false positive or a
-    duplicate)."""
-    out: list[tuple[int, float] | None] = []
-    free = list(range(len(gt_poses)))
-    for T in pred_poses:
-        if not free:
-            out.append(None)
-            continue
-        gts = np.stack([gt_poses[j] for j in free])
-        adds = metrics.add_error(np.broadcast_to(T, gts.shape), gts, keypoints, symmetry)
-        if not (np.isfinite(adds) & (adds < max_add)).any():
-            out.append(None)  # nowhere near any remaining target: a false positive
-            continue
-        k = int(np.nanargmin(adds))
-        out.append((free.pop(k), float(adds[k])))
-    return out
 
 
 def _match(
@@ -496,6 +489,11 @@ def markdown_table(result: dict) -> str:
         lines += ["", f"mAP: true positive at ADD < {add}" + (f" ({per})" if per else "")
                   + f" and rotation error < {math.degrees(rot):.1f} deg ({rot:.4g} rad); "
                   "per level: targets of other levels ignored."]  # fmt: skip
+    cal = result.get("calibration")
+    if cal and cal["n"]:
+        lines += ["", f"Calibrated probabilities: {cal['n']} estimates, {cal['positives']} of "
+                  f"them real objects; ECE {f(cal['ece'])}, Brier {f(cal['brier'])} "
+                  "(infer.reliability; the diagram: METRICS.reliability.png)."]  # fmt: skip
     lad = result.get("ladder")
     if lad:
         names = list(ACC_THRESHOLDS)
@@ -583,7 +581,8 @@ def main(argv: list[str] | None = None) -> int:
             records.check_split_name(args.split)
         if args.out:
             out = Path(args.out)
-            written = [out, out.with_suffix(".md"), out.with_suffix(".png")]
+            written = [out, out.with_suffix(".md"), out.with_suffix(".png"),
+                       out.with_suffix(".reliability.png")]  # fmt: skip
             for path in written:
                 check_output_file(path, "--out")
             check_overlaps([("--out", p) for p in written],
@@ -613,6 +612,8 @@ def main(argv: list[str] | None = None) -> int:
             records.atomic_write_bytes(out.with_suffix(".md"), table.encode("utf-8"))
             if result["per_level"]:
                 plot_accuracy_by_level(result, out.with_suffix(".png"))
+            if result.get("calibration"):
+                plot_reliability(result["calibration"], out.with_suffix(".reliability.png"))
         except OSError as exc:
             print(f"c2f eval: cannot write the outputs: {exc}", file=sys.stderr)
             return 1
