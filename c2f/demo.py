@@ -12,7 +12,8 @@ skipped when a re-run finds it finished (DIR/stages.json):
     4. train         configs/train/cpu_diverse.yaml (TRAIN_CONFIG): its optim.max_steps at
                      --minutes 30, scaled with --minutes; validated on the synth-val splits
        calibrate     `c2f calibrate` on them: the estimates' probabilities (infer/calibrate.py)
-    5. infer         coarse-to-fine with multi-object reasoning on the test splits (+ overlays)
+    5. infer         coarse-to-fine with multi-object reasoning on the test splits, drawing
+                     the overlays of the first images of each split
     6. eval          metrics per occlusion level
     7. report        DIR/report.md: the table, the accuracy-vs-occlusion plot, overlays, times
 
@@ -230,8 +231,14 @@ def _run(args: argparse.Namespace, stages: Stages) -> None:
     ckpt = run_dir / "checkpoints" / "last.pt"
     _calibrate(ckpt, val_data, stages, plan)
     pred, viz = out / "predictions.json", out / "overlays"
+    # The overlays are drawn by the inference run itself (--viz: every test image, then only
+    # the first plan["viz"] of each split kept): one model load instead of one per level.
+    if stages.done.get("infer", {}).get("plan") != plan and viz.is_dir():
+        shutil.rmtree(viz)  # another plan's overlays
     stages.run("infer", [_c2f("infer", "--checkpoint", str(ckpt), "--input", str(test_data),
-               "--out", str(pred), "--config", plan["infer_config"], "--quiet")], plan)  # fmt: skip
+               "--out", str(pred), "--config", plan["infer_config"], "--viz", str(viz),
+               "--quiet")], plan)  # fmt: skip
+    keep_first_overlays(viz, plan["viz"])
     metrics = out / "metrics.json"
     stages.run("eval", [_c2f("eval", "--pred", str(pred), "--gt", str(test_data),
                              "--out", str(metrics))], plan)  # fmt: skip
@@ -276,8 +283,25 @@ def _calibrate(ckpt: Path, val_data: Path, stages: Stages, plan: dict) -> None:
     stages.record("calibrate", time.perf_counter() - t0, plan, note=note)
 
 
+def keep_first_overlays(viz: Path, per_split: int) -> None:
+    """Keep the overlays of the first `per_split` images of each split in `viz` and remove the
+    rest. Overlays are named SPLIT_SCENE_IM.png (`c2f infer --viz` on a dataset); images are
+    ordered by (scene, image) id, as `c2f infer` reads them."""
+    by_split: dict[str, list[tuple[int, int, Path]]] = {}
+    for png in viz.glob("*.png") if viz.is_dir() else ():
+        split, _, ids = png.stem.rpartition("_")
+        split, _, scene = split.rpartition("_")
+        if not (split and scene.isdigit() and ids.isdigit()):
+            continue  # not an overlay of a dataset image: left alone
+        by_split.setdefault(split, []).append((int(scene), int(ids), png))
+    for pngs in by_split.values():
+        for *_, png in sorted(pngs)[per_split:]:
+            png.unlink()
+
+
 def _overlays(ckpt: Path, test_data: Path, viz: Path, plan: dict) -> None:
-    """A few overlays per level (infer --viz on the first images of each split)."""
+    """A few overlays per level (infer --viz on the first images of each split), where the
+    inference stage left none (it was reused from a run whose overlays were removed)."""
     if viz.is_dir() and any(viz.iterdir()):
         return
     for lv in LEVELS:

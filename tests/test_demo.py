@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cv2
 import pytest
 
 from c2f import demo
@@ -70,6 +71,16 @@ def test_tiny_demo_end_to_end(tmp_path):
         m = metrics["per_level"][str(lv)]
         assert int(cells[0]) == m["n"]
         assert math.isclose(float(cells[1]), m["acc_pi6"], abs_tol=5e-4)
+    # One overlay per level, of the first image of its split, each shown in the report.
+    first = {f"test_L{lv}": min((s, i) for sp, s, i in images if sp == f"test_L{lv}")
+             for lv in demo.LEVELS}  # fmt: skip
+    want = {f"{sp}_{s}_{i}.png" for sp, (s, i) in first.items()}
+    assert {p.name for p in (out / "overlays").iterdir()} == want
+    assert {ln for ln in report.splitlines() if ln.startswith("![test_L")} == {
+        f"![{name[:-4]}](overlays/{name})" for name in want
+    }
+    for name in want:
+        assert cv2.imread(str(out / "overlays" / name)) is not None, name
     stages = json.loads((out / "stages.json").read_text())
     assert set(stages) >= {"synth-train", "synth-test", "synth-val", "train", "infer", "eval"}
     # the run validated on the demo's validation scenes (the same for every seed), not on a
@@ -163,3 +174,24 @@ def test_a_preset_without_max_steps_gets_the_default_c2f_train_would_use(tmp_pat
     preset = tmp_path / "preset.yaml"
     preset.write_text("optim: {}\n")
     assert demo.preset_steps(preset) == TrainConfig().optim.max_steps
+
+
+def test_keep_first_overlays_keeps_the_first_images_of_each_split(tmp_path):
+    names = ["test_L0_0_0", "test_L0_0_1", "test_L0_1_0", "test_L0_10_0", "test_L1_2_0",
+             "test_L1_10_3", "val_L2_3_1"]  # fmt: skip
+    for name in names:
+        (tmp_path / f"{name}.png").write_bytes(b"png")
+    (tmp_path / "photo.png").write_bytes(b"png")  # not an overlay of a dataset image
+    demo.keep_first_overlays(tmp_path, 2)
+    kept = sorted(p.stem for p in tmp_path.iterdir())
+    # by (scene, image) as numbers: scene 10 comes after scene 2 (not as text)
+    assert kept == ["photo", "test_L0_0_0", "test_L0_0_1", "test_L1_10_3", "test_L1_2_0",
+                    "val_L2_3_1"]  # fmt: skip
+    demo.keep_first_overlays(tmp_path, 1)
+    assert sorted(p.stem for p in tmp_path.iterdir()) == [
+        "photo",
+        "test_L0_0_0",
+        "test_L1_2_0",
+        "val_L2_3_1",
+    ]
+    demo.keep_first_overlays(tmp_path / "absent", 1)  # no folder: nothing to do
