@@ -203,6 +203,13 @@ class SynthConfig:
         0.5, "margin of the expanded canvas that measures truncation, as a share of each side"
     )
     image_format: Literal["png", "jpg"] = option("png", "image format of the RGB files")
+    label_maps: list[Literal["nocs", "normal"]] = option(
+        [],
+        "extra per-pixel label maps written beside depth as float32 EXRs, from one more "
+        "exact label pass per image: nocs (targets' points in their category cuboid's "
+        "normalised frame, nocs/<im_id>.exr) and normal (camera-frame unit surface normals, "
+        "normal/<im_id>.exr); [] (the default): none, no extra cost",
+    )
 
 
 def load_config(path: str | Path | None, overrides: dict[str, Any] | None = None) -> SynthConfig:
@@ -326,6 +333,8 @@ def validate(cfg: SynthConfig) -> None:
                 f"backdrops: no .jpg, .jpeg or .png image in {cfg.backdrops} "
                 f"(backdrop_subset {cfg.backdrop_subset})"
             )
+    if len(set(cfg.label_maps)) != len(cfg.label_maps):
+        raise ConfigError(f"label_maps: expected distinct names, got {list(cfg.label_maps)}")
     if cfg.restart_every < 1:
         raise ConfigError(f"restart_every: expected >= 1, got {cfg.restart_every}")
     if not 0 <= cfg.truncation_margin <= 2:

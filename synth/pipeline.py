@@ -196,8 +196,10 @@ def _write_pool_header(
         "splits": {split: {"occlusion": occlusion}},
     }
     # Every scene's transaction holds the rgb, the depth EXR and both masks of every object
-    # (synth.blender.worker), so c2f check reports a missing one as a defect.
-    info = DatasetInfo(cfg.name, "m", categories, models, generator, files=records.IMAGE_FILES)
+    # (synth.blender.worker), and the label maps the config asks for, so c2f check reports a
+    # missing one as a defect.
+    files = records.IMAGE_FILES + tuple(cfg.label_maps)
+    info = DatasetInfo(cfg.name, "m", categories, models, generator, files=files)
     records.write_dataset_info(out, info)
 
 
@@ -311,8 +313,9 @@ def _render_one(scene_id: int):
         )
         out_dir = records.scene_dir(w["out"], w["split"], scene_id)
         result = render_scene(
-            spec, out_dir, w["textures"], w["cfg"].image_format, w["threads"], w["device"]
-        )
+            spec, out_dir, w["textures"], w["cfg"].image_format, w["threads"], w["device"],
+            tuple(w["cfg"].label_maps),
+        )  # fmt: skip
         bscene.purge_orphans()
         if result.ok:
             break
