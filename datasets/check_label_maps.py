@@ -29,7 +29,7 @@ __all__ = ["FACING_TOL", "KIND_NAMES", "NOCS_TOL", "NORMAL_UNIT_TOL", "check_ima
 
 #: Largest allowed |stored NOCS - re-projected NOCS| per coordinate (units of the category
 #: cuboid's diagonal: 1e-3 is 1 mm for a 1 m diagonal). Measured on c2f synth renders (tiny
-#: preset, cars and a box): at most 1e-5 (the label pass samples within 0.005 px of the pixel
+#: preset, cars and a box): below 2e-5 (the label pass samples within 0.005 px of the pixel
 #: centre, and depth is float32).
 NOCS_TOL = 1e-3
 #: Largest allowed | |n| - 1 | of a normal.
