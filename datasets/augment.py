@@ -97,6 +97,7 @@ from datasets.derive import (
     write_image_files,
 )
 from datasets.derived_labels import ProjectionTest
+from datasets.user_assets import check_image_files, image_files
 from posecore import pascal3d, records
 from posecore.cuboid import diagonal
 from posecore.imageops import LabelledImage, mask_fidelity, scale_augment, stratified_uniform
@@ -626,6 +627,13 @@ def _augment(args: argparse.Namespace) -> AugmentSummary:
     check_input_dataset(args.src)
     read = [("--in", args.src), ("--textures", args.textures)]
     refuse_overlaps([("--out", args.out)], datasets=read)
+    try:
+        if args.textures and Path(args.textures).is_dir():
+            # every file decoded before anything is written (issue #27, class 4): a corrupt
+            # one is refused by name, never padded in as grey or skipped mid-run
+            check_image_files("--textures", image_files(args.textures))
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
     try:
         textures = (
             TextureSource.from_path(args.textures) if args.textures else TextureSource.builtin()

@@ -1,9 +1,11 @@
 """Occluder cut-outs for `c2f occlude` (datasets.occlude_2d): an RGB patch and its mask, cropped
 to the mask, drawn at random from a folder of RGBA PNG images (`FolderCutouts`, alpha > 127 =
 the occluder) or from a dataset's own objects with their exact visible masks
-(`DatasetCutouts`). Loaded on demand into a small cache; unreadable or too small ones are
-skipped. A draw for one image excludes cut-outs from that image and, where the pool allows,
-of the categories its objects have (`_Exclude`); `NoCutout` when none is left.
+(`DatasetCutouts`). Loaded on demand into a small cache; too small ones are skipped. Every
+file of a folder is decoded when the pool is made (datasets.user_assets.check_cutout_files):
+an undecodable one is refused naming it; one without alpha is skipped with a warning. A draw
+for one image excludes cut-outs from that image and, where the pool allows, of the categories
+its objects have (`_Exclude`); `NoCutout` when none is left.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import cv2
 import numpy as np
 
 from datasets.derive import c2f_or_default
+from datasets.user_assets import check_cutout_files
 from posecore import records
 from posecore.records import DatasetInfo
 
@@ -155,6 +158,9 @@ class FolderCutouts(_LazyCutouts):
         )
         if not self._files:
             raise ValueError(f"occluder folder {root} holds no .png image")
+        # Every file decoded now, before anything is written: a corrupt one is refused by
+        # name (issue #27, class 4) rather than found bad mid-run.
+        check_cutout_files(self._files)
         super().__init__(len(self._files), str(root), min_pixels)
         self.check_usable()
 

@@ -2,21 +2,29 @@
 (found without importing it) or in a user folder, and the backdrop photos (scikit-image's
 built-in ones, or a folder's), with the stable train / test halves of `backdrop_subset`.
 
-bpy-free and light (no numpy): `synth.config` checks its `hdris` and `backdrops` folders with
-these, `synth.sampler` draws from them.
+bpy-free and light (no numpy at import): `synth.config` checks its `hdris` and `backdrops`
+folders with these, `synth.sampler` draws from them; `check_user_assets` decodes every user
+asset (HDRIs, backdrops, textures, meshes) before a run writes anything, the images through
+`datasets.user_assets` (the one decoder, shared with `c2f augment` and `c2f occlude`).
 """
 
 from __future__ import annotations
 
 import importlib.util
 import zlib
+from collections.abc import Iterable, Mapping
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
+
+from datasets.user_assets import check_image_files, image_files, unreadable_image
 
 __all__ = [
     "BACKDROP_SUFFIXES",
     "check_user_assets",
     "unreadable_image",
+    "unreadable_mesh",
+    "user_mesh_files",
     "BUILTIN_BACKDROPS",
     "HDRI_SUFFIXES",
     "backdrop_images",
@@ -73,50 +81,63 @@ def backdrop_images(source: str, subset: str = "all") -> tuple[str, ...]:
     return tuple(str(p) for p in files)
 
 
-def unreadable_image(path: str | Path) -> str | None:
-    """Why the image file at `path` cannot be decoded whole, or None when it can: .png / .jpg
-    through Pillow (a truncated file included), .hdr through OpenCV, .exr through OpenEXR
-    (every channel read). Blender would load such a file as a magenta placeholder."""
-    p = Path(path)
-    suffix = p.suffix.lower()
+def unreadable_mesh(path: str | Path, category: str, settings: Any = None) -> str | None:
+    """Why the user mesh file at `path` cannot be used, or None when it can: read as the pool
+    reads it (`synth.objects.load_user_instance`, the one loader: trimesh, triangles, finite
+    and not all coincident vertices) and not degenerate (its triangles cover some area: a
+    mesh of zero-area faces renders as nothing). `settings`: its MeshSettings (None: the
+    identity)."""
+    from synth.objects import load_user_instance
+
     try:
-        if suffix == ".exr":
-            import OpenEXR
+        instance = load_user_instance(path, category, settings)
+    except ValueError as exc:
+        # load_user_instance names the file first; the caller names it once
+        return " ".join(str(exc).removeprefix(f"{path}: ").split())[:160]
+    if not float(instance.mesh.area) > 0.0:
+        return "degenerate: its triangles have no area"
+    return None
 
-            with OpenEXR.File(str(p), separate_channels=True) as f:
-                for part in f.parts:
-                    for channel in part.channels.values():
-                        _ = channel.pixels
-            return None
-        if suffix == ".hdr":
-            import cv2
 
-            log = cv2.utils.logging
-            level = log.getLogLevel()
-            log.setLogLevel(log.LOG_LEVEL_SILENT)  # the message below says it in one line
+def user_mesh_files(meshes: str, categories: Iterable[str]) -> list[tuple[str, Path]]:
+    """(category, file) of every mesh file the pool reads from a `meshes` folder for
+    `categories`: `<meshes>/<category>/*{MESH_SUFFIXES}` (synth.objects.list_user_meshes) of
+    each category that has a folder (one without falls back to built-in shapes)."""
+    from synth.objects import list_user_meshes
+
+    out = []
+    for category in dict.fromkeys(categories):
+        if (Path(meshes) / category).is_dir():
             try:
-                image = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-            finally:
-                log.setLogLevel(level)
-            return "cannot decode the Radiance HDR image" if image is None else None
-        from PIL import Image
-
-        with Image.open(p) as im:
-            im.load()
-        return None
-    except Exception as exc:  # noqa: BLE001 - each decoder raises its own types
-        return f"cannot decode ({type(exc).__name__}: {' '.join(str(exc).split())[:120]})"
+                files = list_user_meshes(meshes, category, allow_unknown=True)
+            except ValueError:  # an empty folder: the pool's own error names it
+                continue
+            out += [(category, f) for f in files]
+    return out
 
 
-def check_user_assets(hdris: str | None, backdrops: str | None) -> None:
-    """Every user HDRI and backdrop file decodes, checked once in the parent before anything
-    is written: ValueError naming the config key and the first file that does not (the scenes
-    draw from fixed lists, so a bad file is refused, not skipped)."""
-    for key, files in (
-        ("hdris", user_hdris(hdris) if hdris else ()),
-        ("backdrops", backdrop_images(backdrops) if backdrops and backdrops != "builtin" else ()),
-    ):
-        for f in files:
-            why = unreadable_image(f)
+def check_user_assets(
+    hdris: str | None,
+    backdrops: str | None,
+    textures: str | None = None,
+    meshes: str | None = None,
+    categories: Iterable[str] = (),
+    mesh_settings: Mapping[str, Mapping[str, Any]] | None = None,
+) -> None:
+    """Every user asset file decodes, checked once in the parent before anything is written:
+    ValueError naming the config key and the first file that does not (the scenes draw from
+    fixed lists, so a bad file is refused, not skipped). HDRIs, backdrops and textures
+    (`datasets.user_assets.unreadable_image`); the meshes of `categories` in `meshes`
+    (`unreadable_mesh`, each with its `mesh_settings` entry)."""
+    check_image_files("hdris", user_hdris(hdris) if hdris else ())
+    use_backdrops = backdrops and backdrops != "builtin"
+    check_image_files("backdrops", backdrop_images(backdrops) if use_backdrops else ())
+    check_image_files("textures", image_files(textures) if textures else [])
+    if meshes:
+        from synth.objects import MeshSettings
+
+        settings = {c: MeshSettings(**d) for c, d in (mesh_settings or {}).items()}
+        for category, f in user_mesh_files(meshes, categories):
+            why = unreadable_mesh(f, category, settings.get(category))
             if why is not None:
-                raise ValueError(f"{key}: {f}: {why}; fix or remove the file")
+                raise ValueError(f"meshes: {f}: {why}; fix or remove the file")

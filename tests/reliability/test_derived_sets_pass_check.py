@@ -148,10 +148,7 @@ def test_derived_set_passes_check_and_keeps_labels(source, tmp_path, capsys, row
                 np.testing.assert_array_equal(o.cam_from_obj, src_o.cam_from_obj)
                 kept_off_canvas += int(not full.any() and not proj.any())
                 labelled_crowd += int(gt_id != meta["target_gt_id"] and int(scene.name) == 2)
-                if keepable:
-                    continue
-                # Kept though the estimate says coarse: only where check's test passes it.
-                assert mask_fidelity(full, meta["s"]) < MIN_IOU and _iou(proj, full) >= MIN_IOU
+                assert keepable, (row, scene.name, fr.im_id, gt_id)  # kept exactly where keepable
     if row == "augment-enlarge":
         # The neighbours keep exact labels (the wrong fix of session 12 fell to 8 here),
         # those moved wholly off the canvas included.
