@@ -20,14 +20,14 @@ object whose resampled full mask is too coarse to agree with its exact label
 (`posecore.imageops.mask_fidelity` below `MIN_MASK_FIDELITY`, c2f check's IoU threshold: thin
 parts, slivers at the border and small objects, the more so the more a copy enlarges) keeps
 its masks but loses its label in that copy (unlabelled, its augment record says
-`label_dropped`); a copy whose target would lose it is not made. Then every label left must
-pass c2f check's own projection test against the copy's full mask
-(`datasets.derived_labels.ProjectionTest`, check's one definition), or is dropped the same way:
-this catches a silhouette resampled off the canvas (an empty mask) whose model still reaches
-into the frame, while a neighbour moved wholly off the canvas (empty mask, empty projection)
-keeps its exact label. A copy whose target has more than MAX_TARGET_TRUNCATION of its
-silhouette out of frame (its estimated trunc_ratio) is not made either. All are counted in the
-summary.
+`label_dropped`); a copy whose target would lose it is not made. An object whose full mask
+is empty in the copy (mask_fidelity 1.0: nothing to judge) keeps its label only where c2f
+check's own projection test accepts it (`datasets.derived_labels.ProjectionTest`, check's one
+definition), else is dropped the same way: a silhouette resampled off the canvas whose model
+still reaches into the frame (model IoU 0) loses its label, a neighbour moved wholly off the
+canvas (empty mask, empty projection) keeps its exact one. A copy whose target has more than
+MAX_TARGET_TRUNCATION of its silhouette out of frame (its estimated trunc_ratio) is not made
+either. All are counted in the summary.
 
 The distance range is camera-independent, in one of two forms:
 
@@ -302,7 +302,6 @@ def _copy_objects(
 ) -> list[ObjectRecord]:
     """The object records of one copy (labels, per-object figures, provenance)."""
     objs = []
-    img = src.image
     masks_complete = out.masks is not None and out.masks_visib is not None
     for j, o in enumerate(src.frame.objects):
         T = out.cam_from_obj[j]
@@ -314,13 +313,7 @@ def _copy_objects(
             gt_info = gt_info_from_masks(full, vis)
             c.occ_ratio = occ_ratio_of(full, vis)
             c.level = None if c.occ_ratio is None else level_of(c.occ_ratio, level_bins)
-            src_full = mask_of(img.masks, j)
-            n_src = int(src_full.sum()) if src_full is not None else 0
-            if c.trunc_ratio is not None and c.trunc_ratio < 1.0 and n_src:
-                total = n_src / (1.0 - c.trunc_ratio) / (s * s)
-                c.trunc_ratio = float(min(1.0, max(0.0, 1.0 - gt_info.px_count_all / total)))
-            else:
-                c.trunc_ratio = None
+            c.trunc_ratio = _truncation(src, j, full, s, info)
             if masks_complete:
                 assert out.masks is not None and out.masks_visib is not None
                 c.occluders = occluder_pixels(j, out.masks, out.masks_visib)
@@ -371,21 +364,39 @@ def zoom_depth(depth: np.ndarray, s: float, src_uv: np.ndarray, dst_uv: np.ndarr
 def _drop_failing_labels(
     img: LabelledImage, objects: list[ObjectRecord], info: DatasetInfo, test: ProjectionTest
 ) -> tuple[LabelledImage, list[int]]:
-    """`img` without the labels that c2f check's projection test refuses against the copy's
-    full masks (datasets.derived_labels), and their indices; masks kept."""
+    """`img` without the labels of objects whose full mask is empty in the copy and that c2f
+    check's projection test refuses (datasets.derived_labels: the model still reaches into
+    the frame), and their indices; masks kept. A non-empty mask was judged by its fidelity
+    (`_drop_coarse_labels`); check's test costs a rasterization per object (0.1 s at
+    192 x 144), so it runs where the estimate cannot judge: on empty masks."""
     if img.masks is None:
         return img, []
     poses = list(img.cam_from_obj)
     dropped = []
     for j, (T, m) in enumerate(zip(poses, img.masks, strict=True)):
         o = objects[j]
-        if T is not None and m is not None:
+        if T is not None and m is not None and not m.any():
             if not test.passes(o.obj_id, c2f_or_default(o, info), T, img.K, m):
                 poses[j] = None
                 dropped.append(j)
     if not dropped:
         return img, []
     return dataclasses.replace(img, cam_from_obj=poses), dropped
+
+
+def _truncation(
+    src: SourceImage, j: int, full: np.ndarray | None, s: float, info: DatasetInfo
+) -> float | None:
+    """Estimated trunc_ratio of object j in a copy with distance factor s whose full mask is
+    `full`: the share of its whole silhouette (the source's in-image pixels over 1 - the
+    source's trunc_ratio, scaled by 1 / s^2) outside the copy; None when unknown."""
+    src_full = mask_of(src.image.masks, j)
+    n_src = int(src_full.sum()) if src_full is not None else 0
+    trunc = c2f_or_default(src.frame.objects[j], info).trunc_ratio
+    if full is None or trunc is None or not trunc < 1.0 or not n_src:
+        return None
+    total = n_src / (1.0 - trunc) / (s * s)
+    return float(min(1.0, max(0.0, 1.0 - int(full.sum()) / total)))
 
 
 def _drop_coarse_labels(img: LabelledImage, s: float) -> tuple[LabelledImage, list[int]]:
@@ -454,6 +465,10 @@ def augment_image(
             if gt_id in dropped:
                 summary.skipped_copies[f"the target's {_COARSE}"] += 1
                 continue
+            trunc = _truncation(src, gt_id, mask_of(aug.masks, gt_id), s, info)
+            if trunc is not None and trunc > MAX_TARGET_TRUNCATION:
+                summary.skipped_copies[_TRUNCATED] += 1
+                continue
             aug, off_mask = _drop_failing_labels(aug, src.frame.objects, info, test)
             if gt_id in off_mask:
                 summary.skipped_copies[f"{_OFF_MASK} for the target"] += 1
@@ -470,11 +485,6 @@ def augment_image(
                 "center": cfg.center,
             }
             objs = _copy_objects(src, aug, info, s, src_uv, dst_uv, meta, level_bins)
-            target_c2f = objs[gt_id].c2f
-            trunc = target_c2f.trunc_ratio if target_c2f is not None else None
-            if trunc is not None and trunc > MAX_TARGET_TRUNCATION:
-                summary.skipped_copies[_TRUNCATED] += 1
-                continue
             summary.dropped_labels += len(dropped)
             summary.dropped_off_mask += len(off_mask)
             depth = None if src.depth is None else zoom_depth(src.depth, s, src_uv, dst_uv)

@@ -3,11 +3,12 @@ run on a copy's object before the copy is written.
 
 A derived dataset (`c2f augment`'s zoomed copies) must pass `c2f check`, so an object keeps
 its pose label in a copy only where check would accept that label against the copy's full
-mask. Check's test is `datasets.check._Checker._check_projection` (the one definition: the
-object's model, or without one its category cuboid, rasterized at the pose under the copy's K;
-IoU with the full mask >= check's threshold, or cuboid coverage); `ProjectionTest` runs that
-very method on a checker of the source dataset, whose models/ and dataset.json the copy
-shares (models/ hard-linked, the same obj_ids and categories), and reads its verdict.
+mask; `c2f augment` asks where its own estimate (mask fidelity) cannot judge: on empty masks.
+Check's test is `datasets.check._Checker._check_projection` (the one definition: the object's
+model, or without one its category cuboid, rasterized at the pose under the copy's K; IoU
+with the full mask >= check's threshold, or cuboid coverage); `ProjectionTest` runs that very
+method on a checker of the source dataset, whose models/ and dataset.json the copy shares
+(models/ hard-linked, the same obj_ids and categories), and reads its verdict.
 
 Its one case that matters in practice: a silhouette that the resampling moved off the canvas
 (an empty full mask) while the model still reaches into the frame (a few pixels of a label

@@ -88,8 +88,9 @@ def test_derived_set_passes_check_and_keeps_labels(source, tmp_path, capsys, row
     out = tmp_path / "out"
     assert _derive(row, source, out) == 0
     summary = capsys.readouterr().out
-    report = _check_ok(out, capsys)
-    assert "no depth" not in report
+    checked = run_check(out)  # c2f check's verdict and figures, one run
+    assert checked.ok, checked.format()
+    assert "no depth" not in checked.format()
     assert records.read_dataset_info(out).files == records.IMAGE_FILES
     src_frames = {
         (int(sc.name), fr.im_id): fr
@@ -160,7 +161,7 @@ def test_derived_set_passes_check_and_keeps_labels(source, tmp_path, capsys, row
         assert config["size_range"] == list(augment.DEFAULT_SIZE_RANGE)
         assert config["distance_range"] is None
         assert "out of frame" not in summary  # the default fits a metric set's targets
-    figures = run_check(out).projections
+    figures = checked.projections
     assert figures and min(score for _, score in figures) >= MIN_IOU
 
 
