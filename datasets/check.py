@@ -15,6 +15,8 @@ What is checked, per file (each problem is a `Defect` naming the file, relative 
   scene_gt_c2f.json is the same pose as cam_R_m2c / cam_t_m2c (posecore.pascal3d, one K).
 * Masks: of the rgb's size; each visible mask inside its full mask; visible masks disjoint
   between the objects of an image; no mask file without an object.
+* Multi-view scenes (datasets.check_views): every object's world pose, each view's
+  cam_R_w2c / cam_t_w2c composed with its pose, is the same in every view.
 * Label maps (datasets.check_label_maps): NOCS re-projected through depth and pose equals the
   stored NOCS; normals are unit vectors facing the camera.
 * Declared files: a depth EXR, depth PNG, full mask, visible mask or label map that
@@ -55,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from datasets import check_label_maps
+from datasets import check_label_maps, check_views
 from datasets.check_report import CheckReport, Defect
 from datasets.provenance import generator_chain, parse_level_bins, recorded_level_bins
 from posecore import records
@@ -310,6 +312,7 @@ class _Checker:
             for gt_id in range(len(fr.objects)):
                 expected.add(f"{fr.im_id:06d}_{gt_id:06d}")
             self._check_frame(scene, fr)
+        check_views.check_scene(self, scene, frames)  # the views agree on world poses
         for sub in ("mask", "mask_visib"):
             for p in sorted((scene / sub).glob("*")) if (scene / sub).is_dir() else []:
                 if p.name.startswith("."):

@@ -20,6 +20,10 @@ from posecore.levels import DEFAULT_LEVEL_BINS
 from posecore.pascal3d import PASCAL3D_CATEGORIES, default_symmetry
 from synth.assets import backdrop_images, user_hdris
 
+#: the most camera views of one scene (views_per_scene): each view adds a silhouette pass per
+#: object and a label pass to the scene's worker
+MAX_VIEWS_PER_SCENE = 100
+
 # The 12 categories the built-in shape generators provide: posecore.pascal3d.PASCAL3D_CATEGORIES.
 
 
@@ -196,6 +200,14 @@ class SynthConfig:
     )
     backdrop_p: float = option(1.0, "probability that a scene shows a backdrop (with backdrops)")
     occlusion: OcclusionConfig = option(OcclusionConfig(), "occlusion control of targets")
+    views_per_scene: int = option(
+        1,
+        "camera views of each arranged scene (BOP-PBR style): images im_id 0..N-1 of one "
+        "scene folder, same objects, world poses, lights and materials, each camera drawn by "
+        "the camera rules (distance, elevation, roll, looking at the targets); requested "
+        "occlusion levels hold in view 0, the others' are measured (docs/design.md); not with "
+        "occlusion.level ladder",
+    )
     restart_every: int = option(
         20, "scenes rendered by one worker process before it is replaced (flat memory)"
     )
@@ -335,6 +347,16 @@ def validate(cfg: SynthConfig) -> None:
             )
     if len(set(cfg.label_maps)) != len(cfg.label_maps):
         raise ConfigError(f"label_maps: expected distinct names, got {list(cfg.label_maps)}")
+    views = cfg.views_per_scene
+    if isinstance(views, bool) or int(views) != views or not 1 <= views <= MAX_VIEWS_PER_SCENE:
+        raise ConfigError(
+            f"views_per_scene: expected an integer in [1, {MAX_VIEWS_PER_SCENE}], got {views!r}"
+        )
+    if views > 1 and cfg.occlusion.level == "ladder":
+        raise ConfigError(
+            f"views_per_scene: {views} with occlusion.level ladder is not supported (a ladder's "
+            "images share one camera); use views_per_scene 1 or another occlusion.level"
+        )
     if cfg.restart_every < 1:
         raise ConfigError(f"restart_every: expected >= 1, got {cfg.restart_every}")
     if not 0 <= cfg.truncation_margin <= 2:

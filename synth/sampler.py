@@ -90,11 +90,78 @@ def _camera_draws(cfg: SynthConfig, seed: int) -> tuple[float, float, float]:
     """(roll radians, dx, dy pixels) of a scene attempt (four draws, always made)."""
     rng = aspect_rng(seed, "camera")
     mag, sign, ux, uy = rng.random(4)
-    lo, hi = cfg.roll_deg
-    roll = math.radians(lo + (hi - lo) * mag) * (1.0 if sign < 0.5 else -1.0)
     W, H = cfg.resolution
     p = cfg.principal_offset
-    return (roll if hi > 0 else 0.0), (2 * ux - 1) * p * W, (2 * uy - 1) * p * H
+    return _roll(cfg, mag, sign), (2 * ux - 1) * p * W, (2 * uy - 1) * p * H
+
+
+def _roll(cfg: SynthConfig, mag: float, sign: float) -> float:
+    """The camera roll (radians) of two uniform draws: magnitude within roll_deg, sign."""
+    lo, hi = cfg.roll_deg
+    roll = math.radians(lo + (hi - lo) * mag) * (1.0 if sign < 0.5 else -1.0)
+    return roll if hi > 0 else 0.0
+
+
+def elevation_range(cfg: SynthConfig, template: TemplateInfo) -> tuple[float, float]:
+    """The camera elevation range (degrees, lo <= hi): the config's within the template's;
+    the template's lowest elevation bounds a non-negative minimum only (a negative one, below
+    the targets' horizon, is the config's own, limited by the camera height)."""
+    lo = cfg.elevation_deg[0]
+    if lo >= 0:
+        lo = max(lo, template.elevation_deg[0])
+    hi = min(cfg.elevation_deg[1], template.elevation_deg[1])
+    return lo, max(lo, hi)
+
+
+def view_cameras(
+    cfg: SynthConfig,
+    template: TemplateInfo,
+    seed: int,
+    K: np.ndarray,
+    centre: np.ndarray,
+    targets: list[ObjectSpec],
+    radii: np.ndarray,
+) -> list[list[list[float]]]:
+    """world_from_cam (4x4, OpenCV axes, metres) of views 1..views_per_scene-1 of a scene:
+    the first view's camera rules, each view drawn from a stream of its own ("view", v), so
+    the views add no draw to any other stream (view 0, the layout, stays as it was).
+
+    Per view: a random azimuth; an elevation in `elevation_range`; the roll of roll_deg; the
+    scene's K (one camera moved around, as in BOP-PBR); the look-at point the targets' centre
+    `centre` (3,) jittered by +-0.1 of their mean radius; the distance from fresh apparent
+    sizes of the targets (bounding-sphere diameter over image width, `apparent_size`), pushed
+    back until every target's bounding sphere (radii, metres) fits the rolled, shifted view
+    across the image with a 5% margin, at most the template's max_distance; a camera below
+    the horizon kept MIN_CAMERA_HEIGHT above the ground."""
+    W, H = cfg.resolution
+    f = float(K[0, 0])
+    dx, dy = float(K[0, 2] - (W - 1) / 2), float(K[1, 2] - (H - 1) / 2)
+    lo, hi = elevation_range(cfg, template)
+    positions = np.array([np.asarray(o.world_from_obj)[:3, 3] for o in targets])
+    out = []
+    for v in range(1, cfg.views_per_scene):
+        rng = aspect_rng(seed, "view", v)
+        azimuth = rng.uniform(0, 2 * math.pi)
+        elevation = math.radians(rng.uniform(lo, hi))
+        roll = _roll(cfg, *rng.random(2))
+        look = centre + rng.uniform(-0.1, 0.1, 3) * radii.mean()
+        apparent = rng.uniform(*cfg.apparent_size, size=len(targets))
+        view_h = np.array([math.sin(azimuth), -math.cos(azimuth), 0.0])
+        right_h = np.array([-view_h[1], view_h[0], 0.0])
+        across = np.abs((positions - look) @ right_h)  # each target's offset from the axis
+        nearer = (look - positions) @ view_h  # ... and towards the camera (horizontal)
+        distance = float(np.mean(2 * radii * f / (apparent * W)))
+        for x, d, r in zip(across, nearer, radii, strict=True):
+            distance = max(distance, fit_distance(x + r, f, W, H, roll, dx, dy) + d + r)
+        distance = min(distance, template.max_distance)
+        if elevation < 0:  # below the horizon: the camera stays above the ground
+            floor = (MIN_CAMERA_HEIGHT - look[2]) / distance
+            elevation = max(elevation, math.asin(float(np.clip(floor, -1.0, 1.0))))
+        eye = look - distance * math.cos(elevation) * view_h
+        eye = eye + [0, 0, distance * math.sin(elevation)]
+        world_from_cam = roll_camera(se3.look_at(eye, look, up=(0.0, 0.0, 1.0)), roll)
+        out.append(world_from_cam.tolist())
+    return out
 
 
 def _body_spec(cfg: SynthConfig, seed: int, j: int) -> BodySpec | None:
@@ -363,11 +430,8 @@ def sample_scene(
 
     # The template's lowest elevation bounds a non-negative minimum; a negative one (below
     # the targets' horizon) is the config's own, limited by the camera height further down.
-    lo = cfg.elevation_deg[0]
-    if lo >= 0:
-        lo = max(lo, template.elevation_deg[0])
-    hi = min(cfg.elevation_deg[1], template.elevation_deg[1])
-    elevation = math.radians(rng.uniform(lo, max(lo, hi)))
+    lo, hi = elevation_range(cfg, template)
+    elevation = math.radians(rng.uniform(lo, hi))
     azimuth = rng.uniform(0, 2 * math.pi)
     centre = np.array(template.placement_center) + rng.uniform(-1, 1, 2) * np.array(
         template.placement_half_extent
@@ -396,8 +460,8 @@ def sample_scene(
         )  # fmt: skip
         x += radii[j] + gaps
 
-    look = np.r_[centre, float(np.mean(heights))]
-    look += rng.uniform(-0.1, 0.1, 3) * radii.mean()
+    group_centre = np.r_[centre, float(np.mean(heights))]
+    look = group_centre + rng.uniform(-0.1, 0.1, 3) * radii.mean()
     if elevation < 0:  # below the horizon: the camera stays above the ground
         floor = (MIN_CAMERA_HEIGHT - look[2]) / distance
         elevation = max(elevation, math.asin(float(np.clip(floor, -1.0, 1.0))))
@@ -455,6 +519,7 @@ def sample_scene(
         truncation_margin=cfg.truncation_margin, textures=cfg.textures,
         max_tries=cfg.occlusion.max_tries, bins=dict(cfg.occlusion.bins), backdrop=backdrop,
         ladder=ladder, layout=cfg.layout,
+        views=view_cameras(cfg, template, seed, K, group_centre, objects[:n], radii),
         same_category_min_visible=cfg.occlusion.same_category_min_visible,
     )  # fmt: skip
 
@@ -478,6 +543,7 @@ __all__ = [
     "backdrop_images",
     "bundled_hdris",
     "camera_intrinsics",
+    "elevation_range",
     "fit_distance",
     "ladder_levels",
     "requested_levels",
@@ -485,4 +551,5 @@ __all__ = [
     "sample_scene",
     "scene_seed",
     "user_hdris",
+    "view_cameras",
 ]

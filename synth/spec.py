@@ -168,6 +168,10 @@ class SceneSpec:
     #: an occlusion ladder: the requested level of every target in each image (image im_id =
     #: index), all else fixed; None: one image, the targets' own `level`s
     ladder: list[int] | None = None
+    #: more camera views of the same arranged scene (config views_per_scene): world_from_cam
+    #: (4x4 row-major, OpenCV axes, metres) of images 1..N-1, all with K; image 0 is
+    #: `world_from_cam`, the view the occluders are searched for. Empty: one view
+    views: list[list[list[float]]] = field(default_factory=list)
 
     def targets(self) -> list[ObjectSpec]:
         return [o for o in self.objects if o.role == "target"]
@@ -176,15 +180,24 @@ class SceneSpec:
         return [o for o in self.objects if o.role == "distractor"]
 
     def image_count(self) -> int:
-        return 1 if self.ladder is None else len(self.ladder)
+        """Images of the scene: one per ladder level, or one per camera view."""
+        return 1 + len(self.views) if self.ladder is None else len(self.ladder)
+
+    def camera(self, image: int) -> list[list[float]]:
+        """world_from_cam of image `image` (a ladder's images share one camera)."""
+        return self.world_from_cam if image == 0 or not self.views else self.views[image - 1]
 
     def in_image(self, obj: ObjectSpec, image: int) -> bool:
         """Whether an object appears in image `image` (targets appear in all)."""
         return obj.image is None or obj.image == image
 
     def requested_level(self, obj: ObjectSpec, image: int) -> int | None:
-        """A target's requested level in image `image` (None: uncontrolled)."""
-        return obj.level if self.ladder is None else self.ladder[image]
+        """A target's requested level in image `image` (None: uncontrolled). The views after
+        the first of a multi-view scene are uncontrolled: their occlusion is only measured
+        (the occluders stand where the search put them for image 0)."""
+        if self.ladder is not None:
+            return self.ladder[image]
+        return obj.level if image == 0 else None
 
 
 @dataclass

@@ -285,6 +285,25 @@ def add_backdrop(spec: SceneSpec):
     return obj
 
 
+def move_backdrop(spec: SceneSpec, world_from_cam: np.ndarray, distance: float) -> None:
+    """Put the backdrop plane (add_backdrop, made for spec.world_from_cam at
+    spec.backdrop.distance) in front of another camera `world_from_cam` (4, 4), `distance`
+    metres along its optical axis, filling its frame the same way (the scene's K): the
+    plane's camera-frame corners scale with the distance, so the move is world_from_cam @
+    (distance / spec distance) @ cam_from_world of the spec's camera. The spec's own camera
+    restores the plane exactly (identity). No backdrop: nothing."""
+    obj = next((o for o in bpy.context.scene.objects if o.get("c2f_backdrop")), None)
+    if obj is None or spec.backdrop is None:
+        return
+    M0 = np.asarray(spec.world_from_cam, float)
+    M = np.asarray(world_from_cam, float)
+    if np.array_equal(M, M0) and distance == spec.backdrop.distance:
+        obj.matrix_world = _matrix(np.eye(4))
+        return
+    S = np.diag([distance / spec.backdrop.distance] * 3 + [1.0])
+    obj.matrix_world = _matrix(M @ S @ np.linalg.inv(M0))
+
+
 def build_scene(spec: SceneSpec, textures) -> dict[int, object]:
     """Load the template and add world, lights, camera, the backdrop and the objects;
     gt_id -> bpy object."""
@@ -298,5 +317,5 @@ def build_scene(spec: SceneSpec, textures) -> dict[int, object]:
     return {o.gt_id: add_object(o, textures) for o in spec.objects}
 
 
-__all__ = ["add_backdrop", "build_scene", "purge_orphans", "set_camera",
+__all__ = ["add_backdrop", "build_scene", "move_backdrop", "purge_orphans", "set_camera",
            "set_object_pose"]  # fmt: skip

@@ -232,6 +232,25 @@ class SceneRenderer:
                 move.add(movable[0])
         return move
 
+    def set_view(self, image: int) -> None:
+        """Look through the camera of image `image` (spec.camera: a multi-view scene's view;
+        the backdrop follows it, behind every object as seen from there). The K, world and
+        objects stay."""
+        self.world_from_cam = np.asarray(self.spec.camera(image), float)
+        self.cam_from_world = se3.invert(self.world_from_cam)
+        if self.spec.backdrop is None:
+            return
+        distance = self.spec.backdrop.distance
+        if image > 0:  # the first view keeps the sampler's plane (single-view scenes as before)
+            far = 0.0
+            for o in self.spec.objects:
+                centre, radius = _mesh_centre_radius(o)
+                T = self.cam_from_world @ np.asarray(o.world_from_obj)
+                z = float(T[2, :3] @ (centre * o.scale) + T[2, 3])
+                far = max(far, z + 1.5 * radius * o.scale)
+            distance = far + 0.5
+        bscene.move_backdrop(self.spec, self.world_from_cam, distance)
+
     def show_image(self, image: int) -> None:
         """Show the objects of one image of the scene (a ladder's occluders of other images
         are hidden: no pixels, no shadows)."""
@@ -321,6 +340,32 @@ def _occlude_image(r: SceneRenderer, image: int, full_t, totals_t) -> ImageLabel
     return ImageLabels(image, objects, lp, full, totals, stats, roles)
 
 
+def _measure_view(r: SceneRenderer, image: int) -> ImageLabels:
+    """Another camera view (image >= 1) of a multi-view scene, measured: the occluders stand
+    where the search put them for image 0, so nothing moves; every object's full silhouette
+    and one exact label pass from this view's camera give its occlusion figures. Its objects
+    are image 0's, in the same order (gt_id k is the same object in every view); a same-
+    category occluder is a target where enough of it is visible in this view."""
+    spec = r.spec
+    r.set_view(image)
+    r.show_image(image)
+    objects = spec.targets() + spec.distractors()
+    objects += [o for o in spec.objects if o.role == "occluder" and spec.in_image(o, image)]
+    full, totals = {}, {}
+    for o in objects:
+        full[o.gt_id], totals[o.gt_id] = r.full_silhouette(o.gt_id)
+    lp = r.label_pass()
+    stats = measure(lp.id_map, full, totals)
+    roles = {
+        o.gt_id: "target"
+        for o in objects
+        if o.rigid
+        and stats[o.gt_id].full_in
+        and 1.0 - stats[o.gt_id].occ_ratio >= spec.same_category_min_visible
+    }
+    return ImageLabels(image, objects, lp, full, totals, stats, roles)
+
+
 def _separate(r: SceneRenderer, objects: list[ObjectSpec], placements) -> bool:
     """Step occluders that interpenetrate another object towards the camera until no two
     meshes do (at most COLLISION_STEPS steps); whether that was reached."""
@@ -392,10 +437,12 @@ def render_scene(
     """Render, label and write one scene attempt: one image, or one per level of a ladder
     (spec.ladder: the targets' silhouettes are rendered once, each image's occluders placed
     with the others hidden, then the images rendered one after another in one scene, so that
-    only the occluders differ). Returns ok=False when some image's requested levels were not
-    met within spec.max_tries exact label passes (nothing is written then: a ladder is kept
-    whole or not at all). `label_maps` ("nocs", "normal"; config `label_maps`): one more
-    label pass per image gives those maps (_write_label_maps)."""
+    only the occluders differ), or one per camera view (spec.views: the layout, occluder
+    search and collisions done once, for image 0; the other views measured, _measure_view).
+    Returns ok=False when some image's requested levels were not met within spec.max_tries
+    exact label passes (nothing is written then: a ladder is kept whole or not at all).
+    `label_maps` ("nocs", "normal"; config `label_maps`): one more label pass per image gives
+    those maps (_write_label_maps)."""
     timer = _Timer()
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="c2f_labels_") as tmpdir:
@@ -412,12 +459,17 @@ def render_scene(
 
         t = time.perf_counter()
         images: list[ImageLabels] = []
-        for image in range(spec.image_count()):
+        searched = spec.image_count() if spec.ladder is not None else 1
+        for image in range(searched):
             labels = _occlude_image(r, image, full_t, totals_t)
             if labels is None:
                 break
             images.append(labels)
         timer.add("occlusion_search", t)
+        if len(images) == searched and spec.views:  # the other views: measured, never retried
+            t = time.perf_counter()
+            images += [_measure_view(r, image) for image in range(1, spec.image_count())]
+            timer.add("views", t)
         ok = len(images) == spec.image_count()
         result = SceneResult(spec.scene_id, ok, attempt=spec.attempt, label_passes=r.n_passes)
         if not ok:
@@ -435,6 +487,8 @@ def render_scene(
             frames = []
             for im in images:
                 t = time.perf_counter()
+                if spec.views:
+                    r.set_view(im.image)
                 r.show_image(im.image)
                 rgb_file = records.rgb_path(tmp_scene, im.image, ext)
                 rgb_file.parent.mkdir(parents=True, exist_ok=True)
