@@ -78,12 +78,14 @@ def test_ladder_levels_validated():
 
 # ------------------------------------------------------------------------------ rendered
 
-SCENES = 3
+#: One ladder: its 4 images and the 2 single-level scenes of its seed (levels 0 and 2, both
+#: met at the first layout at seed 5) carry every check below; 3 of each took 2x the CPU.
+SCENES = 1
 
 
 def _synth(out: Path, level: str, split: str) -> None:
     cmd = [sys.executable, "-m", "c2f", "synth", "--config", str(TINY), "--out", str(out),
-           "--scenes", str(SCENES), "--seed", "5", "--workers", "2", "--quiet",
+           "--scenes", str(SCENES), "--seed", "5", "--workers", "1", "--quiet",
            "--occlusion-level", level, "--split", split]  # fmt: skip
     subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=600)
 

@@ -84,9 +84,11 @@ def test_colliding_pairs_known_values():
 @pytest.fixture(scope="module")
 def physical(tmp_path_factory):
     out = tmp_path_factory.mktemp("physical") / "ds"
-    for level, split in (("2", "l2"), ("ladder", "ladder")):
+    # One ladder (4 images), not three: a physical ladder tries up to 8 layouts (41 s of one
+    # worker per kept ladder at seed 11, 2026-12-22), and its first is kept at this seed.
+    for level, split, scenes in (("2", "l2", 3), ("ladder", "ladder", 1)):
         cmd = [sys.executable, "-m", "c2f", "synth", "--config", str(TINY), "--out", str(out),
-               "--scenes", "3", "--seed", "11", "--workers", "2", "--quiet",
+               "--scenes", str(scenes), "--seed", "11", "--workers", "2", "--quiet",
                "--occlusion-level", level, "--split", split]  # fmt: skip
         # the tiny preset pins the stress layout; this test is about the physical one
         # ... with distractors and cars hiding cars, which must obey the same rules
