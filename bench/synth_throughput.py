@@ -2,10 +2,14 @@
 bare Cycles renders of the same scenes, measured in the same run; and resident memory of one
 Blender worker over many scenes; with --ladders N, occlusion ladders against independent
 single-level scenes of the same seeds (wall time), and the share of ladders kept at their
-first layout attempt in the physical and stress layouts. Prints one JSON line.
+first layout attempt in the physical and stress layouts; with --views N, scenes of N camera
+views (views_per_scene) against single-view scenes, CPU seconds per image of the worker
+processes. Prints one JSON line.
 
     python bench/synth_throughput.py [--scenes 10] [--memory-scenes 200] [--ladders N]
-                                     [--ladder-resolution WxH] [--smoke]
+                                     [--ladder-resolution WxH] [--views N [--view-scenes 4]
+                                     [--views-resolution WxH] [--views-samples S]
+                                     [--views-only]] [--smoke]
 """
 
 from __future__ import annotations
@@ -98,6 +102,39 @@ def ladder_phase(base: dict, n: int, workers: int, tmp: Path) -> dict:
     return out
 
 
+def views_phase(views: int, scenes: int, workers: int, resolution, samples: int, tmp: Path):
+    """`views_per_scene` N against single-view scenes of the same config and seeds (the
+    default preset: physical layout, mixed levels, 1-3 targets): CPU seconds per image, of
+    the worker processes (getrusage(RUSAGE_CHILDREN) around each run: the workers' whole
+    lives, Blender's start included) and of the scenes alone (the workers' own process time
+    per scene, SceneResult.seconds["cpu"])."""
+    import resource
+
+    out: dict = {"views": views, "view_scenes": scenes, "views_resolution": list(resolution),
+                 "views_samples": samples}  # fmt: skip
+    for name, n in (("single", 1), ("multi", views)):
+        cfg = load_config(None, {"resolution": resolution, "samples": samples,
+                                 "views_per_scene": n})  # fmt: skip
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        s = run(cfg, tmp / f"views_{name}", scenes, 0, workers, progress=False)
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        images = max(1, s.images)
+        stages = s.stage_seconds_per_scene
+        out[f"{name}_images"] = s.images
+        out[f"{name}_dropped"] = s.dropped
+        out[f"{name}_wall_s"] = wall
+        out[f"{name}_children_cpu_s_per_image"] = cpu / images
+        out[f"{name}_scene_cpu_s_per_image"] = stages.get("cpu", 0.0) * s.rendered / images
+        out[f"{name}_stage_s_per_scene"] = stages
+    for key in ("children_cpu_s_per_image", "scene_cpu_s_per_image"):
+        single = out[f"single_{key}"]
+        out[f"multi_over_single_{key}"] = out[f"multi_{key}"] / single if single else None
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", type=int, default=10)
@@ -105,6 +142,20 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--ladders", type=int, default=0, help="ladder phase: N ladders (0: skip)")
     ap.add_argument("--ladder-resolution", default="640x480", help="WxH of the ladder phase")
+    ap.add_argument(
+        "--views",
+        type=int,
+        default=0,
+        help="views phase: views_per_scene N against single-view scenes (0: skip)",
+    )
+    ap.add_argument("--view-scenes", type=int, default=4, help="scenes of each views run")
+    ap.add_argument("--views-resolution", default="320x240", help="WxH of the views phase")
+    ap.add_argument("--views-samples", type=int, default=16, help="spp of the views phase")
+    ap.add_argument(
+        "--views-only",
+        action="store_true",
+        help="only the views phase (skip the full, bare and memory phases)",
+    )
     ap.add_argument("--smoke", action="store_true", help="160x120, 4 spp, few scenes")
     args = ap.parse_args()
     w, h = (int(v) for v in args.ladder_resolution.lower().split("x"))
@@ -125,6 +176,15 @@ def main() -> None:
                  "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d"),
                  "resolution": list(cfg.resolution), "samples": cfg.samples,
                  "targets": 3, "workers": args.workers, "scenes": args.scenes}  # fmt: skip
+    if args.views_only:  # the base phases' settings would describe nothing measured
+        for key in ("resolution", "samples", "targets", "scenes"):
+            out.pop(key)
+        vw, vh = (int(v) for v in args.views_resolution.lower().split("x"))
+        with tempfile.TemporaryDirectory() as tmp:
+            out.update(views_phase(max(2, args.views), args.view_scenes, args.workers,
+                                   (vw, vh), args.views_samples, Path(tmp)))  # fmt: skip
+        print(json.dumps(out))
+        return
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         summary = run(cfg, Path(tmp) / "full", args.scenes, 0, args.workers, progress=False)
@@ -139,6 +199,10 @@ def main() -> None:
             pool.map(_bare_worker, [(cfg, 0, c, str(Path(tmp) / "bare"), threads) for c in chunks])
             _join(pool)
         bare_wall = time.perf_counter() - t0
+        if args.views:
+            vw, vh = (int(v) for v in args.views_resolution.lower().split("x"))
+            out.update(views_phase(args.views, args.view_scenes, args.workers, (vw, vh),
+                                   args.views_samples, Path(tmp)))  # fmt: skip
         if args.ladders:
             out.update(ladder_phase(ladder_base, args.ladders, args.workers, Path(tmp)))
             out["ladder_resolution"] = list(ladder_base["resolution"])

@@ -304,7 +304,7 @@ def _render_one(scene_id: int):
     w = _WORKER
     if isinstance(w["device"], Exception):
         raise w["device"]
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     result = SceneResult(scene_id, False, reason="no layout met the occlusion levels")
     layouts = MAX_LAYOUTS if w["cfg"].occlusion.level != "ladder" else MAX_LADDER_LAYOUTS
     for attempt in range(layouts):
@@ -320,6 +320,9 @@ def _render_one(scene_id: int):
         if result.ok:
             break
     result.seconds["total"] = time.perf_counter() - t0
+    # CPU seconds of this worker process (Cycles' render threads included) for the scene: on
+    # a shared machine the figure to compare costs by (bench/synth_throughput.py --views)
+    result.seconds["cpu"] = time.process_time() - c0
     return result
 
 
@@ -533,7 +536,8 @@ def run(
     t_start = time.perf_counter()
     out = Path(out)
     check_split(split)
-    check_user_assets(cfg.hdris, cfg.backdrops)
+    check_user_assets(cfg.hdris, cfg.backdrops, cfg.textures, cfg.meshes, cfg.categories,
+                      cfg.mesh_settings)  # fmt: skip
     device = probe_device(device)
     pool = build_pool(cfg, base_seed)
     prepare_out(out, cfg, pool, base_seed, split)
