@@ -22,6 +22,7 @@ and OUT/metrics.md.
         [--ladders 40] [--preset configs/synth/demo_test.yaml] [--resolution 320x240]
         [--samples 8] [--workers 2] [--infer-config configs/infer/fast.yaml]
     python bench/occlusion.py --smoke    # CI: a 2-step toy model on 2 tiny ladders
+    python bench/occlusion.py --smoke --checkpoint C   # the same with the model C
 """
 
 from __future__ import annotations
@@ -108,7 +109,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.smoke:
         tmp = Path(tempfile.mkdtemp(prefix="c2f-occlusion-smoke-"))
         args.out = args.out or str(tmp / "out")
-        args.checkpoint = smoke_checkpoint(tmp)
+        # a given --checkpoint is scored instead of the 2-step toy model (the tests share one)
+        args.checkpoint = args.checkpoint or smoke_checkpoint(tmp)
         args.ladders, args.resolution, args.samples, args.workers = 2, "96x72", 1, 1
     problem = check_checkpoint_and_out(args.checkpoint, args.out)
     if problem:

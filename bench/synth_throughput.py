@@ -156,7 +156,7 @@ def main() -> None:
         action="store_true",
         help="only the views phase (skip the full, bare and memory phases)",
     )
-    ap.add_argument("--smoke", action="store_true", help="160x120, 4 spp, few scenes")
+    ap.add_argument("--smoke", action="store_true", help="160x120, 4 spp, few scenes, 1 worker")
     args = ap.parse_args()
     w, h = (int(v) for v in args.ladder_resolution.lower().split("x"))
     ladder_base = {"targets_per_scene": (1, 3), "resolution": (w, h), "samples": 16}
@@ -166,9 +166,9 @@ def main() -> None:
     # The stress layout, as the figures of before: the physical one's cost is measured by
     # the ladder phase (about 2x the time per kept scene at 3 targets, mixed levels, 2026-12-16)
     overrides = {"targets_per_scene": (3, 3), "occlusion.level": "mixed", "layout": "stress"}
-    if args.smoke:
+    if args.smoke:  # the plumbing only: one worker (each Blender start costs CPU), few scenes
         overrides.update(resolution=(160, 120), samples=4)
-        args.scenes, args.memory_scenes = 2, 6
+        args.scenes, args.memory_scenes, args.workers = 1, 3, 1
     else:
         overrides.update(resolution=(640, 480), samples=16)
     cfg = load_config(None, overrides)

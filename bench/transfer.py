@@ -18,6 +18,7 @@ Prints one JSON line: per set and level acc @ pi/6, n and mAP, estimates per tar
         [--sets in_domain,shapes,...] [--levels 0,2] [--scenes 10] [--seed 300]
         [--resolution 320x240] [--samples 8] [--infer-config configs/infer/fast.yaml]
     python bench/transfer.py --smoke    # CI: a 2-step toy model, two sets, one tiny scene each
+    python bench/transfer.py --smoke --checkpoint C   # the same with the model C
 """
 
 from __future__ import annotations
@@ -141,7 +142,8 @@ def main(argv: list[str] | None = None) -> int:
 
         tmp = Path(tempfile.mkdtemp(prefix="c2f-transfer-smoke-"))
         args.out = args.out or str(tmp / "out")
-        args.checkpoint = smoke_checkpoint(tmp)
+        # a given --checkpoint is scored instead of the 2-step toy model (the tests share one)
+        args.checkpoint = args.checkpoint or smoke_checkpoint(tmp)
         args.sets, args.levels, args.scenes = "in_domain,roll", "0", 1
         args.resolution, args.samples, args.workers = "64x48", 1, 1
     problem = check_checkpoint_and_out(args.checkpoint, args.out)
@@ -181,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.smoke:
         import shutil
 
-        shutil.rmtree(Path(args.checkpoint).parents[2], ignore_errors=True)  # the smoke's tmp
+        shutil.rmtree(tmp, ignore_errors=True)  # the smoke's folder (never a given checkpoint's)
     return 0
 
 

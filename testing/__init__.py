@@ -7,8 +7,9 @@
 - `testing.presets`: the repository's presets (the tiny training preset on a dataset).
 - `testing.source_datasets`: PASCAL3D+, ObjectNet3D, Occluded PASCAL3D+ and BOP folders in their
   authors' layouts, for the importer tests.
+- `testing.shared`: folders made once per pytest run, shared by its xdist workers (a file lock).
 
 Imports posecore (and train.config, in testing.presets) plus numpy, torch, scipy, opencv, trimesh.
 """
 
-__all__ = ["box_dataset", "features", "presets", "source_datasets", "toydata"]
+__all__ = ["box_dataset", "features", "presets", "shared", "source_datasets", "toydata"]

@@ -20,8 +20,8 @@ POS = "positive number"
 DATE = re.compile(r"\d{4}-\d{2}-\d{2}")
 
 
-def _run(script: str) -> dict:
-    res = subprocess.run([sys.executable, f"bench/{script}", "--smoke"], cwd=ROOT,
+def _run(script: str, *extra: str) -> dict:
+    res = subprocess.run([sys.executable, f"bench/{script}", "--smoke", *extra], cwd=ROOT,
                          capture_output=True, text=True, timeout=600)  # fmt: skip
     assert res.returncode == 0, res.stderr[-3000:]
     lines = [ln for ln in res.stdout.splitlines() if ln.strip()]
@@ -29,6 +29,23 @@ def _run(script: str) -> dict:
     out = json.loads(lines[0])
     assert isinstance(out, dict)
     return out
+
+
+@pytest.fixture(scope="session")
+def smoke_model(tmp_path_factory) -> str:
+    """The benches' 2-step toy model (testing.benchtools.smoke_checkpoint), trained once per
+    run for the smokes that score a model (transfer, occlusion), which only read it."""
+    from testing.benchtools import smoke_checkpoint
+    from testing.shared import made_once
+
+    folder = made_once(tmp_path_factory, "bench_smoke_model", smoke_checkpoint)
+    return str(folder / "run" / "checkpoints" / "last.pt")
+
+
+def _sha256(path: str) -> str:
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def _is_number(value) -> bool:
@@ -79,6 +96,31 @@ def test_check_rejects_what_it_should():
                 {"a": 0.0, "b": 2, "c": {"d": "x"}}):  # fmt: skip
         with pytest.raises(AssertionError):
             _check(bad, schema)
+
+
+def test_made_once_builds_once_and_redoes_a_failed_build(tmp_path_factory):
+    """testing.shared.made_once (the smoke model's sharing): the second call gets the first
+    call's folder without building; a build that raised leaves nothing and is redone."""
+    from testing.shared import made_once
+
+    calls = []
+
+    def build(folder):
+        calls.append(folder)
+        (folder / "x").write_text(str(len(calls)))
+
+    a = made_once(tmp_path_factory, "t_once", build)
+    b = made_once(tmp_path_factory, "t_once", build)
+    assert a == b and len(calls) == 1 and (a / "x").read_text() == "1"
+
+    def failing(folder):
+        (folder / "half").write_text("")
+        raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError, match="boom"):
+        made_once(tmp_path_factory, "t_failed", failing)
+    c = made_once(tmp_path_factory, "t_failed", build)
+    assert sorted(p.name for p in c.iterdir()) == ["x"]  # the half-made folder was redone
 
 
 @pytest.mark.slow
@@ -161,8 +203,10 @@ def test_synth_throughput_bench_smoke():
 
 @pytest.mark.slow(seconds=35)
 @pytest.mark.bpy
-def test_transfer_bench_smoke():
-    out = _run("transfer.py")
+def test_transfer_bench_smoke(smoke_model):
+    before = _sha256(smoke_model)
+    out = _run("transfer.py", "--checkpoint", smoke_model)
+    assert out["checkpoint"] == smoke_model and _sha256(smoke_model) == before  # only read
     level = {"acc_pi6": NUM, "n": int}
     one_set = {"per_level": {"L0": level}, "acc_pi6": NUM, "images": int,
                "estimates_per_target": NUM, "infer_seconds": POS}  # fmt: skip
@@ -179,8 +223,10 @@ def test_transfer_bench_smoke():
 
 @pytest.mark.slow(seconds=35)
 @pytest.mark.bpy
-def test_occlusion_bench_smoke():
-    out = _run("occlusion.py")
+def test_occlusion_bench_smoke(smoke_model):
+    before = _sha256(smoke_model)
+    out = _run("occlusion.py", "--checkpoint", smoke_model)
+    assert out["checkpoint"] == smoke_model and _sha256(smoke_model) == before  # only read
     level = {"n": int, "n_ladders": int, "acc_pi6": NUM, "acc_pi18": NUM}
     drop = {"from": int, "to": int, "n_pairs": int, "n_ladders": int, "drop_acc_pi6": NUM}
     _check(out, {"bench": str, "checkpoint": str, "preset": str, "seed": int, "ladders": int,
