@@ -41,6 +41,8 @@ ROWS = [  # (config key, file name, how to spoil it)
     ("backdrops", "cut.png", lambda p: (_png(p), _truncate(p))),
     ("backdrops", "garbage.jpg", lambda p: p.write_bytes(b"\xff\xd8\xff garbage")),
     ("backdrops", "empty.png", lambda p: p.write_bytes(b"")),
+    # a truncated JPEG: OpenCV (and so a render) would fill its missing rows with grey
+    ("textures", "cut.jpg", lambda p: (_jpg(p), _truncate(p))),
 ]
 
 
@@ -58,6 +60,18 @@ def test_a_corrupt_user_asset_is_refused_before_anything_is_written(tmp_path, re
     config.write_text(f"{key}: {folder}\n")
     argv = ["synth", "--config", config, "--out", tmp_path / "out", "--scenes", "1"]
     refused(argv, 2, rf"{key}: \S+/{name}: cannot decode", tmp_path)
+
+
+def test_a_degenerate_user_mesh_is_refused_by_c2f_synth(tmp_path, refused):
+    """The command passes the config's meshes to the parent's check: a flat mesh (triangles of
+    no area) would render nothing."""
+    (tmp_path / "m" / "car").mkdir(parents=True)
+    (tmp_path / "m" / "car" / "good.obj").write_text(_TETRA)
+    (tmp_path / "m" / "car" / "flat.obj").write_text("v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n")
+    config = tmp_path / "c.yaml"
+    config.write_text(f"meshes: {tmp_path / 'm'}\ncategories: [car]\n")
+    argv = ["synth", "--config", config, "--out", tmp_path / "out", "--scenes", "1"]
+    refused(argv, 2, r"meshes: \S+/car/flat.obj: ", tmp_path)
 
 
 def test_good_assets_pass(tmp_path):
