@@ -19,6 +19,12 @@ ADD over the 26 cuboid points of the category cuboid in dataset.json, in the dat
 unit. A category whose dataset.json `symmetry` is "z2" or "zinf" is scored modulo it (rotation
 error and ADD-S, posecore.metrics), in the matching, the accuracies and mAP alike.
 
+Confusions (`confusions`, class Confusions): an estimate of category A that claims no target
+of A but falls within the matching gate of a target of category B (ADD over B's keypoints
+below B's diameter) is a confusion A -> B; counted per pair, with their share among the
+estimates that claimed a target of any category. The Markdown gives them a line when the
+predicted images hold more than one category.
+
 mAP (posecore.metrics.mean_average_precision): a true positive needs rotation error below
 --rot-threshold (radians, default pi/3) and ADD below --add-threshold: a plain number = a
 length in the dataset's unit (dataset.json `length_unit`; default 5.0, the paper's rule), `0.1d`
@@ -175,6 +181,7 @@ def evaluate(
     gts: dict[str, list[tuple[metrics.GroundTruth, int | None]]] = defaultdict(list)
     ladder_levels: dict[tuple[str, int], set[int]] = defaultdict(set)
     calibration: list[tuple[float, int]] = []  # (probability, detection label) per estimate
+    confusion = Confusions(info)
     for sp in splits:
         for scene in records.list_scenes(gt_root, sp):
             for frame in records.read_scene_labels(scene):
@@ -186,6 +193,7 @@ def evaluate(
                         key, frame, requested, by_image[key], info, kps, sym, dets, gts
                     )
                     calibration += _probability_labels(by_image[key], frame, info, kps)
+                    confusion.add(frame, by_image[key])
 
     def ap(cat: str, level: int | None = None, add: AddThreshold = add_thr) -> float:
         """The category's AP; with a level, on the images holding a target of that level,
@@ -233,10 +241,69 @@ def evaluate(
     ladder = ladder_curve(matched, ladder_levels)
     if ladder is not None:
         result["ladder"] = ladder
+    result["confusions"] = confusion.section()
     if calibration:
         p, y = np.array(calibration, float).reshape(-1, 2).T
         result["calibration"] = reliability(p, y)
     return records.finite_or_none(result)
+
+
+class Confusions:
+    """Cross-category confusions of `c2f eval` (the `confusions` section): an estimate of
+    category A that claims no target of A under the matching gate (match_to_targets, in the
+    image, best first) but would claim a target of another category B under B's gate (ADD
+    over B's keypoints below B's diameter, modulo B's symmetry) is a confusion A -> B. The
+    left-over estimates of A try the other categories in name order, each claiming at most
+    one target of one category; B ranges over every category of the dataset, so a car
+    model's estimate on a bus counts even when the model knows no bus."""
+
+    def __init__(self, info: records.DatasetInfo) -> None:
+        self.info = info
+        self.kps = {c: add_keypoints(ci.cuboid_lower, ci.cuboid_upper)
+                    for c, ci in info.categories.items()}  # fmt: skip
+        self.pairs: dict[str, int] = defaultdict(int)
+        self.own = 0  # estimates that claimed a target of their own category
+        self.categories: set[str] = set()
+
+    def _claims(self, estimates, targets: list[np.ndarray], cat: str) -> list:
+        kp = self.kps[cat]
+        return match_to_targets([o.cam_from_obj for o in estimates], targets, kp,
+                                diagonal(kp.min(0), kp.max(0)),
+                                self.info.categories[cat].symmetry)  # fmt: skip
+
+    def add(self, frame: records.FrameRecord, im: preds.ImagePrediction) -> None:
+        """Count one labelled image's estimates (im) against its targets (frame)."""
+        targets: dict[str, list[np.ndarray]] = defaultdict(list)
+        for o in frame.objects:
+            if _is_target(o):
+                targets[self.info.category_of(o.obj_id)].append(o.cam_from_obj)
+        ests = sorted(im.objects, key=lambda o: -o.score)
+        self.categories |= set(targets) | {o.category for o in ests}
+        for a in sorted({o.category for o in ests}):
+            left = [o for o in ests if o.category == a]
+            if a in self.kps:
+                claims = self._claims(left, targets.get(a, []), a)
+                self.own += sum(c is not None for c in claims)
+                left = [o for o, c in zip(left, claims, strict=True) if c is None]
+            for b in sorted(targets):
+                if b == a or not left:
+                    continue
+                claims = self._claims(left, targets[b], b)
+                self.pairs[f"{a}->{b}"] += sum(c is not None for c in claims)
+                left = [o for o, c in zip(left, claims, strict=True) if c is None]
+
+    def section(self) -> dict:
+        """{categories, pairs {"A->B": count}, confused, matched (estimates that claimed a
+        target of any category), share = confused / matched (NaN without a match)}."""
+        confused = sum(self.pairs.values())
+        matched = self.own + confused
+        return {
+            "categories": sorted(self.categories),
+            "pairs": {k: v for k, v in sorted(self.pairs.items()) if v},
+            "confused": confused,
+            "matched": matched,
+            "share": confused / matched if matched else math.nan,
+        }
 
 
 def _probability_labels(im, frame, info, kps) -> list[tuple[float, int]]:
@@ -489,6 +556,13 @@ def markdown_table(result: dict) -> str:
         lines += ["", f"mAP: true positive at ADD < {add}" + (f" ({per})" if per else "")
                   + f" and rotation error < {math.degrees(rot):.1f} deg ({rot:.4g} rad); "
                   "per level: targets of other levels ignored."]  # fmt: skip
+    con = result.get("confusions")
+    if con and len(con["categories"]) > 1:
+        share = "-" if con["share"] is None else f"{100 * con['share']:.1f}%"
+        pairs = ", ".join(f"{k} {v}" for k, v in con["pairs"].items()) or "none"
+        lines += ["", f"Cross-category confusions (an estimate of A on a target of B, by the "
+                  f"matching gate of B): {con['confused']} of {con['matched']} matched estimates "
+                  f"({share}): {pairs}."]  # fmt: skip
     cal = result.get("calibration")
     if cal and cal["n"]:
         lines += ["", f"Calibrated probabilities: {cal['n']} estimates, {cal['positives']} of "
