@@ -67,6 +67,45 @@ class OcclusionConfig:
 
 
 @dataclass
+class DropConfig:
+    """Dropped layouts (layout: drop): Blender's rigid-body simulation (synth/drop.py,
+    synth/blender/physics.py)."""
+
+    levels: Literal["search", "measured"] = option(
+        "search",
+        "search: the occluders are dropped again (a new seeded drop, their spread about the "
+        "camera-target rays and their sizes adapted) until every target measures its "
+        "requested level, at most max_drops drops per layout; measured: one settled drop, "
+        "every target's level only measured (occluders per target as with occlusion.level "
+        "none, whatever occlusion.level says)",
+    )
+    max_drops: int = option(
+        12, "drops tried per layout (new seeds) before the layout is given up (and retried)"
+    )
+    settle_s: float = option(
+        6.0,
+        "simulated seconds a drop may take to come to rest; a drop still moving then is "
+        "retried with a new drop",
+    )
+    rest_speed: float = option(
+        0.01,
+        "at rest: every object's fastest point (its centre's speed plus its turn rate times "
+        "its bounding radius) below this many m/s over the last 6 frames (0.25 s)",
+    )
+    height: tuple[float, float] = option(
+        (0.1, 0.6),
+        "drop height range: the gap each object falls before it meets the ground or the "
+        "objects released below it, in units of its bounding radius",
+    )
+    tilt_deg: float = option(
+        20.0,
+        "largest tilt at release of upright shapes (targets, distractors, category "
+        "occluders) about a random horizontal axis, degrees; generic occluders are released "
+        "at any turn",
+    )
+
+
+@dataclass
 class SynthConfig:
     """Everything that determines a synthetic dataset (with the seed and the scene index)."""
 
@@ -75,12 +114,15 @@ class SynthConfig:
     samples: int = option(16, "Cycles samples per pixel of the RGB pass")
     denoise: bool = option(False, "OIDN denoising of the RGB pass (about +2.3 s at 16 spp, VGA)")
     categories: list[str] = option(["car"], "categories of target objects")
-    layout: Literal["physical", "stress"] = option(
+    layout: Literal["physical", "stress", "drop"] = option(
         "physical",
         "physical: every object stands on the ground in a resting pose (category shapes "
         "upright, generic ones on a stable face), occluders on the ground between camera and "
         "target, no two meshes interpenetrating; stress: occluders float on the camera ray at "
-        "any turn (easier to reach high levels)",
+        "any turn (easier to reach high levels); drop: targets, distractors and occluders "
+        "are dropped onto the ground and left to settle by Blender's rigid-body simulation "
+        "(convex-hull shapes; objects may lean and stack; the settled poses are the labels; "
+        "see `drop`); not with occlusion.level ladder",
     )
     meshes: str | None = option(
         None,
@@ -200,6 +242,7 @@ class SynthConfig:
     )
     backdrop_p: float = option(1.0, "probability that a scene shows a backdrop (with backdrops)")
     occlusion: OcclusionConfig = option(OcclusionConfig(), "occlusion control of targets")
+    drop: DropConfig = option(DropConfig(), "dropped layouts (layout: drop)")
     views_per_scene: int = option(
         1,
         "camera views of each arranged scene (BOP-PBR style): images im_id 0..N-1 of one "
@@ -230,8 +273,9 @@ def load_config(path: str | Path | None, overrides: dict[str, Any] | None = None
     for key, value in (overrides or {}).items():
         if value is None:
             continue
-        if key.startswith("occlusion."):
-            data.setdefault("occlusion", {})[key.split(".", 1)[1]] = value
+        if key.startswith(("occlusion.", "drop.")):
+            section, sub = key.split(".", 1)
+            data.setdefault(section, {})[sub] = value
         else:
             data[key] = value
     occlusion = data.get("occlusion")
@@ -357,6 +401,7 @@ def validate(cfg: SynthConfig) -> None:
             f"views_per_scene: {views} with occlusion.level ladder is not supported (a ladder's "
             "images share one camera); use views_per_scene 1 or another occlusion.level"
         )
+    _validate_drop(cfg)
     if cfg.restart_every < 1:
         raise ConfigError(f"restart_every: expected >= 1, got {cfg.restart_every}")
     if not 0 <= cfg.truncation_margin <= 2:
@@ -399,6 +444,30 @@ def validate(cfg: SynthConfig) -> None:
             )
     if not 0.0 <= occ.category_occluder_share <= 1.0:
         raise ConfigError("occlusion.category_occluder_share: expected a share in [0, 1]")
+
+
+def _validate_drop(cfg: SynthConfig) -> None:
+    """ConfigError for an impossible `drop` setting or one refused with layout drop."""
+    d = cfg.drop
+    if isinstance(d.max_drops, bool) or int(d.max_drops) != d.max_drops or d.max_drops < 1:
+        raise ConfigError(f"drop.max_drops: expected an integer >= 1, got {d.max_drops!r}")
+    if not 0.5 <= d.settle_s <= 60.0:
+        raise ConfigError(f"drop.settle_s: expected seconds in [0.5, 60], got {d.settle_s}")
+    if not 0.0 < d.rest_speed <= 1.0:
+        raise ConfigError(f"drop.rest_speed: expected m/s in (0, 1], got {d.rest_speed}")
+    lo, hi = d.height
+    if len(d.height) != 2 or lo > hi or lo < 0.0 or hi > 10.0:
+        raise ConfigError(
+            f"drop.height: expected [min, max] with 0 <= min <= max <= 10, got {list(d.height)}"
+        )
+    if not 0.0 <= d.tilt_deg <= 180.0:
+        raise ConfigError(f"drop.tilt_deg: expected degrees in [0, 180], got {d.tilt_deg}")
+    if cfg.layout == "drop" and cfg.occlusion.level == "ladder":
+        raise ConfigError(
+            "layout: drop with occlusion.level ladder is not supported (a ladder's images "
+            "differ only in their occluders, and dropped occluders move the targets); use "
+            "another occlusion.level or layout"
+        )
 
 
 def category_symmetry(cfg: SynthConfig, category: str) -> str:

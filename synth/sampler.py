@@ -34,7 +34,15 @@ from synth.config import SynthConfig
 from synth.materials import kelvin_rgb
 from synth.occluder_placement import footprint_radius, rest_rotations
 from synth.pool import GENERIC_CATEGORY, ModelPool, PoolEntry, build_mesh
-from synth.spec import BackdropSpec, BodySpec, LightSpec, MaterialSpec, ObjectSpec, SceneSpec
+from synth.spec import (
+    BackdropSpec,
+    BodySpec,
+    DropSpec,
+    LightSpec,
+    MaterialSpec,
+    ObjectSpec,
+    SceneSpec,
+)
 from synth.templates import TemplateInfo
 
 #: a camera below the horizon (negative elevation) stays this high above the ground (metres)
@@ -249,10 +257,10 @@ def _hsv_to_rgb(h: float, s: float, v: float) -> tuple[float, float, float]:
 
 def requested_levels(cfg: SynthConfig, seed: int, n: int) -> list[int | None]:
     """Occlusion level requested for each of n targets (None: uncontrolled, or a ladder, whose
-    levels are per image: `ladder_levels`). Mixed levels come from the scene's "levels"
-    stream, so that they shift no other draw."""
+    levels are per image: `ladder_levels`, or a dropped layout whose levels are measured).
+    Mixed levels come from the scene's "levels" stream, so that they shift no other draw."""
     occ = cfg.occlusion
-    if occ.level in ("none", "ladder"):
+    if occ.level in ("none", "ladder") or (cfg.layout == "drop" and cfg.drop.levels == "measured"):
         return [None] * n
     if occ.level == "mixed":
         levels = sorted(occ.quotas)
@@ -327,7 +335,8 @@ def _distractors(
     """Free distractors (their own stream, "distractors"): generic and occluder-category
     shapes (never a target category) behind the targets within the horizontal view, each
     0.5-1.5x the targets' mean radius; standing on the ground in a resting pose (physical)
-    or floating at any turn (stress). Footprint circles are kept clear of the targets' and of
+    or floating at any turn (stress; a dropped layout releases them from the standing pose).
+    Footprint circles are kept clear of the targets' and of
     each other (up to 20 draws each; a distractor with no room is left out)."""
     lo, hi = cfg.distractors
     if hi == 0:
@@ -352,14 +361,15 @@ def _distractors(
         built = build_mesh(entry.source)
         mats = [_random_material(rng) for _ in range(8)]
         scale = float(rng.uniform(0.5, 1.5) * radii.mean() / entry.radius)
-        if cfg.layout == "physical" and entry.category == "generic":
+        grounded = cfg.layout in ("physical", "drop")
+        if grounded and entry.category == "generic":
             rests = rest_rotations(built.vertices, built.faces, repr(entry.source))
             rest = rests[int(rng.integers(len(rests)))]
-        elif cfg.layout == "physical":
+        elif grounded:
             rest = np.eye(3)
         else:
             rest = se3.random_rotation(rng)
-        R = (se3.rotation_about("z", rng.uniform(-math.pi, math.pi)) if cfg.layout == "physical"
+        R = (se3.rotation_about("z", rng.uniform(-math.pi, math.pi)) if grounded
              else np.eye(3)) @ rest  # fmt: skip
         pts = built.vertices * scale @ R.T
         mid = (pts.min(0) + pts.max(0)) / 2
@@ -373,7 +383,7 @@ def _distractors(
         else:
             continue
         placed.append((foot, r_flat))
-        z = -pts[:, 2].min() if cfg.layout == "physical" else rng.uniform(0.0, 2.0) * r_flat
+        z = -pts[:, 2].min() if grounded else rng.uniform(0.0, 2.0) * r_flat
         t = np.array([foot[0] - mid[0], foot[1] - mid[1], z])
         out.append(
             ObjectSpec(
@@ -518,9 +528,21 @@ def sample_scene(
         denoise=cfg.denoise, cycles_seed=int(rng.integers(2**31)),
         truncation_margin=cfg.truncation_margin, textures=cfg.textures,
         max_tries=cfg.occlusion.max_tries, bins=dict(cfg.occlusion.bins), backdrop=backdrop,
-        ladder=ladder, layout=cfg.layout,
+        ladder=ladder, layout=cfg.layout, drop=_drop_spec(cfg),
         views=view_cameras(cfg, template, seed, K, group_centre, objects[:n], radii),
         same_category_min_visible=cfg.occlusion.same_category_min_visible,
+    )  # fmt: skip
+
+
+def _drop_spec(cfg: SynthConfig) -> DropSpec | None:
+    """The config's `drop` section as the spec carries it (layout drop only)."""
+    if cfg.layout != "drop":
+        return None
+    d = cfg.drop
+    return DropSpec(
+        levels=d.levels, max_drops=int(d.max_drops), settle_s=float(d.settle_s),
+        rest_speed=float(d.rest_speed), height=(float(d.height[0]), float(d.height[1])),
+        tilt_deg=float(d.tilt_deg),
     )  # fmt: skip
 
 

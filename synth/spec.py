@@ -120,6 +120,23 @@ class ObjectSpec:
 
 
 @dataclass
+class DropSpec:
+    """How a dropped layout (layout "drop") is released and settled (config `drop`,
+    synth.config.DropConfig: the same fields). levels: "search" (dropped again until the
+    requested levels hold) or "measured"; max_drops: drops per layout; settle_s: simulated
+    seconds allowed to come to rest; rest_speed: m/s threshold of the fastest point over
+    the last frames; height: [min, max] fall in bounding radii; tilt_deg: the largest tilt
+    of upright shapes at release."""
+
+    levels: str = "search"
+    max_drops: int = 12
+    settle_s: float = 6.0
+    rest_speed: float = 0.01
+    height: tuple[float, float] = (0.1, 0.6)
+    tilt_deg: float = 20.0
+
+
+@dataclass
 class LightSpec:
     kind: str  # "POINT" or "AREA"
     location: tuple[float, float, float]
@@ -163,8 +180,11 @@ class SceneSpec:
     #: visible share that makes a same-category (rigid) occluder a labelled target
     same_category_min_visible: float = 0.3
     #: "stress": occluders float on the camera ray at any turn; "physical": every object stands
-    #: on the ground (z = 0) in a resting pose and no two meshes interpenetrate
+    #: on the ground (z = 0) in a resting pose and no two meshes interpenetrate; "drop": every
+    #: object dropped onto the ground and settled by rigid-body simulation (`drop`)
     layout: str = "stress"
+    #: layout "drop": how objects are released and settled (None for other layouts)
+    drop: DropSpec | None = None
     #: an occlusion ladder: the requested level of every target in each image (image im_id =
     #: index), all else fixed; None: one image, the targets' own `level`s
     ladder: list[int] | None = None

@@ -22,8 +22,9 @@ import numpy as np
 from posecore import camera, pascal3d, records, se3
 from posecore.levels import level_of
 from posecore.records import C2FInfo, CameraRecord, FrameRecord, ObjectRecord
-from synth.blender import passes
+from synth.blender import passes, physics
 from synth.blender import scene as bscene
+from synth.drop import DropSearch, release_poses
 from synth.obj_ids import scaled_obj_id, split_index
 from synth.occluder_placement import (
     CollisionWorld,
@@ -366,6 +367,75 @@ def _measure_view(r: SceneRenderer, image: int) -> ImageLabels:
     return ImageLabels(image, objects, lp, full, totals, stats, roles)
 
 
+def _drop_image(r: SceneRenderer, timer: _Timer) -> tuple[ImageLabels | None, str]:
+    """A dropped layout's image 0 (layout "drop"): every object released (synth.drop.
+    release_poses) and settled by the rigid-body simulation (synth.blender.physics.settle),
+    up to spec.drop.max_drops drops of new seeds. A drop still moving at the time limit is
+    retried; one whose targets miss their requested levels (exact label pass over the
+    targets' and distractors' full silhouettes, rendered afresh per drop) is retried with
+    the occluders' spread and sizes adapted (synth.drop.DropSearch). The spec's objects take
+    the settled poses. Returns (labels, "") or (None, why the layout failed)."""
+    spec = r.spec
+    params = spec.drop
+    assert params is not None
+    targets, fixed = spec.targets(), spec.targets() + spec.distractors()
+    occluders = [o for o in spec.objects if o.role == "occluder"]
+    order = fixed + occluders
+    objs = [r.objs[o.gt_id] for o in order]
+    requested = {o.gt_id: spec.requested_level(o, 0) for o in targets}
+    search, moving = DropSearch(), 0
+    r.show_image(0)
+    for k in range(params.max_drops):
+        t = time.perf_counter()
+        rel = release_poses(spec, k, search.spread, search.size)
+        radii = [
+            float(np.linalg.norm(build_mesh(o.source).vertices, axis=1).max()) * rel[o.gt_id].scale
+            for o in order
+        ]
+        settled = physics.settle(
+            objs, [rel[o.gt_id].world_from_obj for o in order], [rel[o.gt_id].scale for o in order],
+            radii, params.settle_s, params.rest_speed,
+        )  # fmt: skip
+        timer.add("drop", t)
+        if not settled.rested:
+            moving += 1
+            continue
+        for o, T, scale in zip(order, settled.poses, settled.scales, strict=True):
+            o.world_from_obj, o.scale = T.tolist(), float(scale)
+        t = time.perf_counter()
+        full, totals = {}, {}
+        for o in fixed:
+            full[o.gt_id], totals[o.gt_id] = r.full_silhouette(o.gt_id)
+        lp = r.label_pass()
+        stats = measure(lp.id_map, full, totals)
+        missed = [
+            o.gt_id for o in targets
+            if requested[o.gt_id] is not None
+            and level_of(stats[o.gt_id].occ_ratio, spec.bins) != requested[o.gt_id]
+        ]  # fmt: skip
+        for gid in missed:
+            search.update(gid, stats[gid].occ_ratio, spec.bins[requested[gid]])
+        if missed:
+            timer.add("occlusion_search", t)
+            continue
+        for o in occluders:
+            full[o.gt_id], totals[o.gt_id] = r.full_silhouette(o.gt_id)
+        stats = measure(lp.id_map, full, totals)
+        timer.add("occlusion_search", t)
+        roles = {
+            o.gt_id: "target"
+            for o in occluders
+            if o.rigid
+            and stats[o.gt_id].full_in
+            and 1.0 - stats[o.gt_id].occ_ratio >= spec.same_category_min_visible
+        }
+        return ImageLabels(0, order, lp, full, totals, stats, roles), ""
+    why = f"drop: {moving} of {params.max_drops} drops not at rest within {params.settle_s} s"
+    return None, why + (
+        ", the others missed the occlusion levels" if moving < params.max_drops else ""
+    )
+
+
 def _separate(r: SceneRenderer, objects: list[ObjectSpec], placements) -> bool:
     """Step occluders that interpenetrate another object towards the camera until no two
     meshes do (at most COLLISION_STEPS steps); whether that was reached."""
@@ -448,24 +518,28 @@ def render_scene(
     with tempfile.TemporaryDirectory(prefix="c2f_labels_") as tmpdir:
         r = SceneRenderer(spec, textures, tmpdir, threads, device)
         timer.add("build", t0)
-        t = time.perf_counter()
         targets = spec.targets()
-        full_t, totals_t = {}, {}
-        for o in spec.objects:  # occluders out of the way while the targets' silhouettes render
-            r.objs[o.gt_id].hide_render = o.role == "occluder"
-        for o in targets + spec.distractors():  # fixed in every image
-            full_t[o.gt_id], totals_t[o.gt_id] = r.full_silhouette(o.gt_id)
-        timer.add("silhouettes", t)
-
-        t = time.perf_counter()
         images: list[ImageLabels] = []
         searched = spec.image_count() if spec.ladder is not None else 1
-        for image in range(searched):
-            labels = _occlude_image(r, image, full_t, totals_t)
-            if labels is None:
-                break
-            images.append(labels)
-        timer.add("occlusion_search", t)
+        failure = "occlusion levels not met"
+        if spec.layout == "drop":  # the drops move every object: silhouettes per drop
+            dropped, failure = _drop_image(r, timer)
+            images += [dropped] if dropped is not None else []
+        else:
+            t = time.perf_counter()
+            full_t, totals_t = {}, {}
+            for o in spec.objects:  # occluders out of the way while targets' silhouettes render
+                r.objs[o.gt_id].hide_render = o.role == "occluder"
+            for o in targets + spec.distractors():  # fixed in every image
+                full_t[o.gt_id], totals_t[o.gt_id] = r.full_silhouette(o.gt_id)
+            timer.add("silhouettes", t)
+            t = time.perf_counter()
+            for image in range(searched):
+                labels = _occlude_image(r, image, full_t, totals_t)
+                if labels is None:
+                    break
+                images.append(labels)
+            timer.add("occlusion_search", t)
         if len(images) == searched and spec.views:  # the other views: measured, never retried
             t = time.perf_counter()
             images += [_measure_view(r, image) for image in range(1, spec.image_count())]
@@ -475,7 +549,7 @@ def render_scene(
         if not ok:
             failed = len(images)
             level = spec.ladder[failed] if spec.ladder is not None else None
-            result.reason = "occlusion levels not met" + (
+            result.reason = failure + (
                 f" (image {failed}, level {level})" if level is not None else ""
             )
             result.failed_level = level
