@@ -275,7 +275,7 @@ class Confusions:
         """Count one labelled image's estimates (im) against its targets (frame)."""
         targets: dict[str, list[np.ndarray]] = defaultdict(list)
         for o in frame.objects:
-            if _is_target(o):
+            if _is_target(o) and o.cam_from_obj is not None:
                 targets[self.info.category_of(o.obj_id)].append(o.cam_from_obj)
         ests = sorted(im.objects, key=lambda o: -o.score)
         self.categories |= set(targets) | {o.category for o in ests}

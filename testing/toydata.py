@@ -9,6 +9,11 @@ scene_camera / scene_gt / scene_gt_info / scene_gt_c2f, rgb, mask, mask_visib.
 
 The surface colour is a smooth function of the 3D position plus a tint per side, so that
 every region of the cuboid looks different and features can tell vertices apart.
+
+`categories` (default just "car") makes a several-category set: image i shows one cuboid of
+categories[i % n] (TOY_CUBOIDS: a car and a bus), with its own colours and at distances
+scaled by its size, so that every category fills the image alike. The car-only set is
+byte-identical to the one written before the option existed.
 """
 
 from __future__ import annotations
@@ -24,15 +29,17 @@ from posecore.cuboid import make_cuboid
 from posecore.diff import rasterize, render_features, transform_points
 from posecore.textures import procedural_texture
 
-__all__ = ["TOY_CUBOID", "write_toy_dataset"]
+__all__ = ["TOY_CUBOID", "TOY_CUBOIDS", "write_toy_dataset"]
 
 #: The toy car's cuboid (metres, object frame: z up, front toward -y).
 TOY_CUBOID = ((-0.9, -2.2, -0.7), (0.9, 2.2, 0.7))
+#: The toy categories' cuboids (metres): the car and a bus, longer and taller.
+TOY_CUBOIDS = {"car": TOY_CUBOID, "bus": ((-1.25, -5.0, -1.5), (1.25, 5.0, 1.5))}
 
 
-def _surface_colours(vertices: np.ndarray, sides: np.ndarray, seed: int) -> np.ndarray:
+def _surface_colours(vertices: np.ndarray, sides: np.ndarray, seed: int | list[int]) -> np.ndarray:
     """(V, 3) float colours in [0, 1]: smooth random waves over 3D position + a side tint."""
-    rng = np.random.default_rng([seed, 77])
+    rng = np.random.default_rng([*np.atleast_1d(seed).tolist(), 77])
     freqs = rng.normal(size=(3, 3)) * 1.2  # cycles per metre, one wave per channel
     phase = rng.uniform(0, 2 * math.pi, 3)
     tint = rng.uniform(0.0, 1.0, size=(6, 3))
@@ -48,34 +55,46 @@ def write_toy_dataset(
     split: str = "train",
     images_per_scene: int = 6,
     occluder_p: float = 0.3,
+    categories: tuple[str, ...] = ("car",),
 ) -> Path:
     """Render and write a toy dataset; returns `root`. Deterministic for a given seed.
 
     Args:
         root: dataset folder (created; an existing dataset.json is overwritten).
-        n_images: images in the split, one car each.
+        n_images: images in the split, one object each.
         image_size: (H, W) pixels.
         split: split folder name (call again with another split to add e.g. "val").
         images_per_scene: images per scene folder.
-        occluder_p: probability that a rectangle hides part of the car.
+        occluder_p: probability that a rectangle hides part of the object.
+        categories: names in TOY_CUBOIDS; image i shows categories[i % len(categories)].
     """
     root = Path(root)
     H, W = image_size
-    lower, upper = np.array(TOY_CUBOID[0]), np.array(TOY_CUBOID[1])
+    unknown = [c for c in categories if c not in TOY_CUBOIDS]
+    if not categories or unknown:
+        raise ValueError(f"categories: expected names in {sorted(TOY_CUBOIDS)}, got {categories}")
+    # model id k + 1 per category; the car keeps its instance name and colours of before
+    names = {c: "toy-cuboid" if c == "car" else f"toy-{c}-cuboid" for c in categories}
     records.write_dataset_info(
         root,
         records.DatasetInfo(
-            name="toy-cars",
+            name="toy-cars" if tuple(categories) == ("car",) else "toy",
             length_unit="m",
-            categories={"car": records.CategoryInfo(lower.tolist(), upper.tolist())},
-            models={1: records.ModelInfo("car", "toy-cuboid")},
+            categories={c: records.CategoryInfo(list(TOY_CUBOIDS[c][0]), list(TOY_CUBOIDS[c][1]))
+                        for c in categories},
+            models={k + 1: records.ModelInfo(c, names[c]) for k, c in enumerate(categories)},
             generator={"name": "testing.toydata", "seed": int(seed)},
         ),
-    )
-    render_mesh = make_cuboid(lower, upper, 2400)
-    colours = torch.tensor(_surface_colours(render_mesh.vertices, render_mesh.vertex_side, seed))
-    verts = torch.tensor(render_mesh.vertices)
-    faces = torch.tensor(render_mesh.faces)
+    )  # fmt: skip
+    shapes = {}
+    car_diagonal = float(np.linalg.norm(np.subtract(TOY_CUBOID[1], TOY_CUBOID[0])))
+    for k, c in enumerate(categories):
+        mesh = make_cuboid(np.array(TOY_CUBOIDS[c][0]), np.array(TOY_CUBOIDS[c][1]), 2400)
+        colour_seed = seed if c == "car" else [seed, k, 5]
+        vertex_rgb = torch.tensor(_surface_colours(mesh.vertices, mesh.vertex_side, colour_seed))
+        size = float(np.linalg.norm(np.subtract(TOY_CUBOIDS[c][1], TOY_CUBOIDS[c][0])))
+        shapes[c] = (torch.tensor(mesh.vertices), torch.tensor(mesh.faces), vertex_rgb,
+                     size / car_diagonal)  # fmt: skip
     f = 1.2 * W
     K = np.array([[f, 0.0, (W - 1) / 2], [0.0, f, (H - 1) / 2], [0.0, 0.0, 1.0]])
     rng = np.random.default_rng([seed, 1 if split == "train" else 2])
@@ -84,11 +103,13 @@ def write_toy_dataset(
         scene = records.scene_dir(root, split, scene_id)
         frames = []
         for im_id in range(min(images_per_scene, n_images - scene_id * images_per_scene)):
+            cat = categories[(scene_id * images_per_scene + im_id) % len(categories)]
+            verts, faces, colours, size = shapes[cat]
             vp = pascal3d.Viewpoint(
                 azimuth=float(rng.uniform(0, 2 * math.pi)),
                 elevation=float(rng.uniform(0.1, 0.5)),
                 theta=float(rng.uniform(-0.1, 0.1)),
-                distance=float(rng.uniform(9.0, 12.0)),
+                distance=float(rng.uniform(9.0, 12.0)) * size,
                 px=float((W - 1) / 2 + rng.uniform(-0.1, 0.1) * W),
                 py=float((H - 1) / 2 + rng.uniform(-0.1, 0.1) * H),
                 focal=f,
@@ -124,7 +145,7 @@ def write_toy_dataset(
                     records.CameraRecord(K),
                     [
                         records.ObjectRecord(
-                            obj_id=1,
+                            obj_id=categories.index(cat) + 1,
                             cam_from_obj=cam_from_obj,
                             info=records.GTInfo(
                                 bbox_obj=_bbox(full),
@@ -135,8 +156,8 @@ def write_toy_dataset(
                                 visib_fract=n_vis / max(n_all, 1),
                             ),
                             c2f=records.C2FInfo(
-                                category="car",
-                                instance="toy-cuboid",
+                                category=cat,
+                                instance=names[cat],
                                 role="target",
                                 viewpoint=vp,
                                 occ_ratio=1.0 - n_vis / max(n_all, 1),

@@ -294,7 +294,13 @@ class StepSampler(Sampler[list[SampleKey]]):
     per step, this rank's share. Each batch is drawn from its own generator seeded with
     (seed, step, micro-batch, rank): the order does not depend on where a run was resumed.
 
-    The source of each sample is drawn with the sources' weights; the object uniformly in it.
+    One category: the source of each sample is drawn with the sources' weights, the object
+    uniformly in it. Several categories (docs/method.md section 3, "Several categories"): each
+    category gets an equal share of every batch whatever its number of objects, the batch's
+    slots going round a random permutation of the categories (so each category has
+    floor(B / n) or ceil(B / n) slots, and a batch smaller than n holds distinct ones); a
+    slot's source is drawn among the sources holding objects of its category with their
+    weights, the object uniformly among that source's objects of the category.
     """
 
     def __init__(
@@ -313,17 +319,45 @@ class StepSampler(Sampler[list[SampleKey]]):
         self.batch_size, self.accumulate = int(batch_size), int(accumulate)
         self.start_step, self.end_step = int(start_step), int(end_step)
         self.seed, self.rank = int(seed), int(rank)
+        # Several categories: per category (sorted), the sources holding its objects, their
+        # draw probabilities and each one's indices of the category's objects.
+        self.by_category: list[tuple[np.ndarray, np.ndarray, list[np.ndarray]]] = []
+        if len(index.categories) > 1:
+            for cat in index.categories:
+                srcs, weights, members = [], [], []
+                for si, s in enumerate(index.sources):
+                    idx = np.array([i for i, r in enumerate(s.train) if r.category == cat])
+                    if idx.size and s.weight > 0:
+                        srcs.append(si)
+                        weights.append(s.weight)
+                        members.append(idx)
+                w = np.array(weights, float)
+                self.by_category.append((np.array(srcs), w / w.sum(), members))
 
     def __len__(self) -> int:
         return max(0, self.end_step - self.start_step) * self.accumulate
 
     def batch(self, step: int, micro: int) -> list[SampleKey]:
         rng = np.random.default_rng([self.seed, 1, step, micro, self.rank])
+        if self.by_category:
+            return self._balanced_batch(rng)
         src = rng.choice(len(self.p), size=self.batch_size, p=self.p)
         keys = []
         for s in src:
             idx = int(rng.integers(0, self.sizes[s]))
             keys.append(SampleKey(int(s), idx, int(rng.integers(0, 2**63 - 1))))
+        return keys
+
+    def _balanced_batch(self, rng: np.random.Generator) -> list[SampleKey]:
+        """A batch with an equal share per category (class docstring)."""
+        n = len(self.by_category)
+        order = rng.permutation(n)
+        keys = []
+        for slot in range(self.batch_size):
+            srcs, p, members = self.by_category[int(order[slot % n])]
+            j = int(rng.choice(len(srcs), p=p))
+            idx = int(members[j][int(rng.integers(0, len(members[j])))])
+            keys.append(SampleKey(int(srcs[j]), idx, int(rng.integers(0, 2**63 - 1))))
         return keys
 
     def __iter__(self) -> Iterator[list[SampleKey]]:

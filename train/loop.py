@@ -463,6 +463,7 @@ def train(
                         cfg.loss.temperature,
                         cfg.loss.clutter_weight,
                         cfg.loss.background_weight,
+                        cross_category=True,  # docs/method.md section 3, "Several categories"
                     )
                     tick = _lap(window_parts, "loss", tick)
                     scaler.scale(parts.total / o.accumulate).backward()

@@ -9,6 +9,12 @@ C (V, C) and clutter queue Q (K, C), all unit vectors:
 
 plus, per image, the background term 0.1 * mean over (background feature g, vertex j) of
 g . C_j. The memory is a constant here (no gradient); it is compared before it is updated.
+
+With several categories and `cross_category` (what the training loop uses: docs/method.md
+section 3, "Several categories") every vertex of the other categories' memories is one more
+negative, unmasked and unweighted like a far vertex of the own mesh: logits_n = f . N_n / T,
+n over the other categories' vertices. With one category there is none and the loss is the
+single-category one, term for term.
 """
 
 from __future__ import annotations
@@ -37,12 +43,15 @@ def _check_logit_inputs(
     neighbours: torch.Tensor,
     temperature: float,
     clutter_weight: float,
+    negatives: torch.Tensor | None = None,
 ) -> None:
     """ValueError naming the first argument of contrastive_logits / vertex_loss that is wrong."""
     check_tensor(features, "features", (None, None))
     N, C = features.shape
     check_tensor(vertex_memory, "vertex_memory", (None, C))
     check_tensor(clutter, "clutter", (None, C))
+    if negatives is not None:
+        check_tensor(negatives, "negatives", (None, C))
     V = vertex_memory.shape[0]
     check_tensor(neighbours, "neighbours", (V, V), floating=False)
     if labels.shape != (N,) or labels.dtype != torch.long:
@@ -65,9 +74,11 @@ def contrastive_logits(
     neighbours: torch.Tensor,
     temperature: float = 0.07,
     clutter_weight: float = 0.005,
+    negatives: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """Logits (N, V + K) of N features against all vertices and the clutter queue: the loss's
-    definition, written out (vertex_loss computes its cross-entropy without building them).
+    """Logits (N, V [+ M] + K) of N features against all vertices, the other categories'
+    vertices and the clutter queue: the loss's definition, written out (vertex_loss computes
+    its cross-entropy without building them).
 
     Args:
         features: (N, C) image features at visible vertices.
@@ -77,19 +88,25 @@ def contrastive_logits(
         neighbours: (V, V) bool, True for distinct vertices too close to be negatives.
         temperature: T > 0.
         clutter_weight: w > 0; every clutter logit gets + log(w).
+        negatives: (M, C) the other categories' vertex features (constants), or None.
 
     Returns:
-        (N, V + K): columns 0..V-1 vertices (-inf where masked), then the K clutter columns.
+        (N, V + M + K): columns 0..V-1 vertices (-inf where masked), then the M negatives'
+        columns (none without negatives), then the K clutter columns.
     """
     _check_logit_inputs(
-        features, labels, vertex_memory, clutter, neighbours, temperature, clutter_weight
-    )
+        features, labels, vertex_memory, clutter, neighbours, temperature, clutter_weight,
+        negatives,
+    )  # fmt: skip
     mem = vertex_memory.detach().to(features.dtype)
     clu = clutter.detach().to(features.dtype)
     lv = (features @ mem.T) / temperature  # (N, V)
     lv = lv.masked_fill(neighbours.to(features.device)[labels], float("-inf"))
     lc = (features @ clu.T) / temperature + math.log(clutter_weight)  # (N, K)
-    return torch.cat([lv, lc], dim=1)
+    if negatives is None:
+        return torch.cat([lv, lc], dim=1)
+    ln = (features @ negatives.detach().to(features.dtype).T) / temperature  # (N, M)
+    return torch.cat([lv, ln, lc], dim=1)
 
 
 def vertex_loss(
@@ -100,6 +117,7 @@ def vertex_loss(
     neighbours: torch.Tensor,
     temperature: float = 0.07,
     clutter_weight: float = 0.005,
+    negatives: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Per-feature cross-entropy (N,) of `contrastive_logits` with each feature's own vertex as
     the label (arguments as there).
@@ -110,17 +128,20 @@ def vertex_loss(
     values and gradients against it). The own vertex is never masked (neighbours are distinct).
     """
     _check_logit_inputs(
-        features, labels, vertex_memory, clutter, neighbours, temperature, clutter_weight
-    )
+        features, labels, vertex_memory, clutter, neighbours, temperature, clutter_weight,
+        negatives,
+    )  # fmt: skip
     mem = vertex_memory.detach().to(features.dtype)
     clu = clutter.detach().to(features.dtype)
     lv = (features @ mem.T) / temperature  # (N, V)
     own = lv.gather(1, labels[:, None])[:, 0]  # (N,)
     lv = lv.masked_fill(neighbours.to(features.device)[labels], float("-inf"))
     lc = (features @ clu.T) / temperature  # (N, K)
-    lse = torch.logaddexp(
-        torch.logsumexp(lv, dim=1), torch.logsumexp(lc, dim=1) + math.log(clutter_weight)
-    )
+    lse_vertices = torch.logsumexp(lv, dim=1)
+    if negatives is not None:  # the other categories' vertices, one more logsumexp
+        ln = (features @ negatives.detach().to(features.dtype).T) / temperature  # (N, M)
+        lse_vertices = torch.logaddexp(lse_vertices, torch.logsumexp(ln, dim=1))
+    lse = torch.logaddexp(lse_vertices, torch.logsumexp(lc, dim=1) + math.log(clutter_weight))
     return lse - own
 
 
@@ -164,6 +185,7 @@ def batch_contrastive_loss(
     temperature: float = 0.07,
     clutter_weight: float = 0.005,
     background_weight: float = 0.1,
+    cross_category: bool = False,
 ) -> LossParts:
     """The loss of a batch whose images may belong to different categories.
 
@@ -173,6 +195,8 @@ def batch_contrastive_loss(
         category: (B,) int64 index into `memories` of each image's category.
         background: (B, S, C) background features; background_valid (B, S) bool.
         memories: per category (vertex_memory (V_c, C), clutter (K, C), neighbours (V_c, V_c)).
+        cross_category: a category's features also have every other category's vertices as
+            negatives (module docstring); False: only its own vertices and clutter.
 
     Returns:
         LossParts: vertex cross-entropy averaged over all visible vertices of the batch, plus
@@ -197,7 +221,10 @@ def batch_contrastive_loss(
         labels = torch.nonzero(vis, as_tuple=True)[1]
         feats = vertex_features[rows][:, :V][vis]  # (N_c, C)
         if feats.shape[0]:
-            ce = vertex_loss(feats, labels, mem, clutter, neighbours, temperature, clutter_weight)
+            others = [m for k, (m, _, _) in enumerate(memories) if k != c and cross_category]
+            negatives = torch.cat(others) if others else None
+            ce = vertex_loss(feats, labels, mem, clutter, neighbours, temperature, clutter_weight,
+                             negatives)  # fmt: skip
             ce_sum = ce_sum + ce.sum()
             n_v += feats.shape[0]
         bg = background[rows][background_valid[rows]]  # (M_c, C)
