@@ -293,7 +293,9 @@ def _occluders(
     `--occlusion-level L` makes of the same seed. Uncontrolled (level None): 0 to max."""
     if level == 0:
         return []
-    rng = aspect_rng(seed, "occluders", target, -1 if level is None else level)
+    # (uncontrolled: index 99; numpy's seed sequences refuse the -1 this used to pass, so
+    # that occlusion level none raised before any scene was drawn)
+    rng = aspect_rng(seed, "occluders", target, 99 if level is None else level)
     k_lo, k_hi = cfg.occlusion.occluders_per_target
     count = int(rng.integers(k_lo, k_hi + 1))
     if level is None:
