@@ -89,7 +89,7 @@ class DropConfig:
     )
     rest_speed: float = option(
         0.01,
-        "at rest: every object's fastest point (its centre's speed plus its turn rate times "
+        "at rest: every object's fastest point (its origin's speed plus its turn rate times "
         "its bounding radius) below this many m/s over the last 6 frames (0.25 s)",
     )
     height: tuple[float, float] = option(

@@ -5,6 +5,8 @@ Steps: build the scene from its spec; a full-silhouette label pass per object re
 offsets searched against each target's requested level (cheap hull estimates), verified by an
 exact label pass of the whole scene, corrected and re-verified up to `max_tries` times; the
 RGB pass; labels written in the dataset format (posecore.records) inside a scene transaction.
+A dropped layout (layout "drop", _drop_image) settles every object by rigid-body simulation
+instead (synth.blender.physics), the silhouettes and the exact label pass following each drop.
 """
 
 from __future__ import annotations
@@ -508,7 +510,8 @@ def render_scene(
     (spec.ladder: the targets' silhouettes are rendered once, each image's occluders placed
     with the others hidden, then the images rendered one after another in one scene, so that
     only the occluders differ), or one per camera view (spec.views: the layout, occluder
-    search and collisions done once, for image 0; the other views measured, _measure_view).
+    search and collisions done once, for image 0; the other views measured, _measure_view);
+    a dropped layout's image 0 is settled and measured by _drop_image.
     Returns ok=False when some image's requested levels were not met within spec.max_tries
     exact label passes (nothing is written then: a ladder is kept whole or not at all).
     `label_maps` ("nocs", "normal"; config `label_maps`): one more label pass per image gives
