@@ -87,7 +87,9 @@ def release_poses(
         mesh_radius = float(np.linalg.norm(built.vertices - mesh_centre, axis=1).max())
         tilt = _tilt(rng, params.tilt_deg)
         if obj.role == "occluder":
-            target = by_gt[obj.aimed_at]
+            aimed = obj.aimed_at
+            assert aimed is not None  # every occluder of a scene is aimed at a target
+            target = by_gt[aimed]
             T_t = np.asarray(target.world_from_obj, float)
             t_built = build_mesh(target.source)
             t_lo, t_hi = t_built.vertices.min(0), t_built.vertices.max(0)
@@ -96,9 +98,9 @@ def release_poses(
             world_centre = se3.transform_points(T_t, t_centre[None])[0]
             t_pts = (t_built.vertices - t_centre) @ T_t[:3, :3].T
             p = random_placement(rng, obj.category != "generic", "physical")
-            reach = spread.get(obj.aimed_at, FIRST_SPREAD)
+            reach = spread.get(aimed, FIRST_SPREAD)
             p = p.with_offset(rng.uniform(0.0, reach))
-            grow = 1.0 if obj.rigid else size.get(obj.aimed_at, 1.0)
+            grow = 1.0 if obj.rigid else size.get(aimed, 1.0)
             p = dataclasses.replace(p, size=p.size * grow)
             turn = se3.random_rotation(rng) if obj.category == "generic" else tilt
             T, scale = ground_pose(

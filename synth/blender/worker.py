@@ -416,7 +416,7 @@ def _drop_image(r: SceneRenderer, timer: _Timer) -> tuple[ImageLabels | None, st
             and level_of(stats[o.gt_id].occ_ratio, spec.bins) != requested[o.gt_id]
         ]  # fmt: skip
         for gid in missed:
-            search.update(gid, stats[gid].occ_ratio, spec.bins[requested[gid]])
+            search.update(gid, stats[gid].occ_ratio, spec.bins[requested[gid] or 0])
         if missed:
             timer.add("occlusion_search", t)
             continue
