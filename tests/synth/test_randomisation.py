@@ -84,6 +84,8 @@ def _digest_without_new_fields(specs) -> str:
         assert d.pop("ladder") is None
         assert d.pop("layout") == "stress"
         assert d.pop("same_category_min_visible") == 0.3
+        assert d.pop("views") == []  # views_per_scene 1: view 0 only
+        assert d.pop("drop") is None  # layout drop off
         for o in d["objects"]:
             assert o.pop("body") is None
             assert o.pop("image") is None
