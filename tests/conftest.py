@@ -1,9 +1,14 @@
 import importlib.util
+import inspect
 import os
+import re
+import sys
 
 # Waiting OpenMP threads must not spin: with other busy processes on 2 cores, spinning makes
 # torch up to 30x slower (measured). Set before torch is imported anywhere.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -41,6 +46,28 @@ COST_SLOW, COST_BPY, COST_OTHER = 10.0, 4.0, 0.3
 SHARED_SCOPES = ("module", "class", "package")
 
 
+def _unit(item) -> tuple[str, bool]:
+    """(the scheduling unit of a test, whether it is a whole file): the test's file where the
+    test uses a module-, class- or package-scoped fixture, else the test itself."""
+    defs = getattr(item, "_fixtureinfo", None)
+    shared = defs is not None and any(
+        d[-1].scope in SHARED_SCOPES for d in defs.name2fixturedefs.values() if d
+    )
+    return (item.nodeid.split("::")[0], True) if shared else (item.nodeid, False)
+
+
+def imports_bpy_in_process(item) -> bool:
+    """Whether a test imports bpy into pytest's own process: a line `import bpy` in its
+    function (tests/synth/test_drop.py's Bullet tests). Such a process keeps bpy in sys.modules,
+    which tests asserting that c2f synth imports bpy in its workers only cannot tell apart."""
+    fn = getattr(item, "function", None)
+    try:
+        source = inspect.getsource(fn) if fn is not None else ""
+    except (OSError, TypeError):
+        return False
+    return re.search(r"^\s*import bpy\s*$", source, re.MULTILINE) is not None
+
+
 def schedule_for_workers(items: list) -> None:
     """Order and group the tests for pytest-xdist (`make test`: -n 2 --dist loadgroup
     --no-loadscope-reorder), in place.
@@ -51,17 +78,16 @@ def schedule_for_workers(items: list) -> None:
     - Units run heaviest first (the sum of COST_* over their tests), so that the long
       end-to-end tests start at once and the many short ones fill the gaps: neither worker
       is left alone with a two-minute test at the end.
+    - Units holding a test that imports bpy in pytest's process (imports_bpy_in_process) run
+      after all others (each worker runs the units it is given in order).
     Deterministic, so every worker collects the same order (xdist requires it).
     """
     unit_of: dict[int, str] = {}
     cost: dict[str, float] = {}
     first: dict[str, int] = {}
+    late: set[str] = set()
     for i, item in enumerate(items):
-        defs = getattr(item, "_fixtureinfo", None)
-        shared = defs is not None and any(
-            d[-1].scope in SHARED_SCOPES for d in defs.name2fixturedefs.values() if d
-        )
-        unit = item.nodeid.split("::")[0] if shared else item.nodeid
+        unit, shared = _unit(item)
         if shared:
             item.add_marker(pytest.mark.xdist_group(unit))
         unit_of[id(item)] = unit
@@ -71,15 +97,30 @@ def schedule_for_workers(items: list) -> None:
             c += float(slow.kwargs.get("seconds", COST_SLOW))
         if item.get_closest_marker("bpy") is not None:
             c += COST_BPY
+            if imports_bpy_in_process(item):
+                late.add(unit)
         cost[unit] = cost.get(unit, 0.0) + c
         first.setdefault(unit, i)
     order = {id(item): i for i, item in enumerate(items)}
-    items.sort(key=lambda it: (-cost[unit_of[id(it)]], first[unit_of[id(it)]], order[id(it)]))
+    items.sort(key=lambda it: (unit_of[id(it)] in late, -cost[unit_of[id(it)]],
+                               first[unit_of[id(it)]], order[id(it)]))  # fmt: skip
+
+
+def bpy_importers_last(items: list) -> None:
+    """Without xdist: the units (_unit) holding a test that imports bpy in pytest's process
+    moved after all other tests, in place, every test's order otherwise kept."""
+    late = {_unit(it)[0] for it in items if imports_bpy_in_process(it)}
+    if late:
+        items.sort(key=lambda it: _unit(it)[0] in late)  # stable
 
 
 def pytest_collection_modifyitems(config, items):
+    # bpy imported into pytest's process stays there (and in every spawned child's sys.path:
+    # _no_bpy_scripts_on_sys_path), so the tests that do so run last, without xdist too
     if hasattr(config, "workerinput"):  # collected in a worker of pytest-xdist (-n N)
         schedule_for_workers(items)
+    elif config is not None:
+        bpy_importers_last(items)
     marked = [item for item in items if item.get_closest_marker("bpy") is not None]
     if not marked:
         return
@@ -100,6 +141,20 @@ def pytest_runtest_setup(item):
             f"{BPY_INSTALL}",
             pytrace=False,
         )
+
+
+@pytest.fixture(autouse=True)
+def _no_bpy_scripts_on_sys_path():
+    """Take bpy's scripts folders back off sys.path after a test that imported bpy in pytest's
+    own process (tests/synth/test_drop.py's Bullet tests). They hold a Python package `bpy`
+    (bpy/5.0/scripts/modules/bpy) that shadows the bpy module in a process that the
+    multiprocessing `spawn` start method makes afterwards (it gets the parent's sys.path), and
+    there `import bpy` failed with "No module named '_bpy'": every later in-process
+    synth.pipeline.run of that pytest process (or xdist worker) lost its Blender worker. The
+    bpy already imported here keeps working."""
+    before = set(sys.path)
+    yield
+    sys.path[:] = [p for p in sys.path if p in before or "bpy" not in Path(p).parts]
 
 
 @pytest.fixture
