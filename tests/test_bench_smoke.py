@@ -33,13 +33,12 @@ def _run(script: str, *extra: str) -> dict:
 
 @pytest.fixture(scope="session")
 def smoke_model(tmp_path_factory) -> str:
-    """The benches' 2-step toy model (testing.benchtools.smoke_checkpoint), trained once per
-    run for the smokes that score a model (transfer, occlusion), which only read it."""
-    from testing.benchtools import smoke_checkpoint
-    from testing.shared import made_once
+    """A 2-step toy model for the smokes that score a model (transfer, occlusion), which only
+    read it: the run's shared tiny model (testing.shared.tiny_model, the infer tests' too),
+    of the same preset and steps as the benches' own (testing.benchtools.smoke_checkpoint)."""
+    from testing.shared import tiny_model
 
-    folder = made_once(tmp_path_factory, "bench_smoke_model", smoke_checkpoint)
-    return str(folder / "run" / "checkpoints" / "last.pt")
+    return str(tiny_model(tmp_path_factory).checkpoint)
 
 
 def _sha256(path: str) -> str:

@@ -8,7 +8,6 @@ import torch
 
 from infer.pack import main as pack_main
 from testing.presets import TINY_TRAIN as TINY
-from testing.toydata import write_toy_dataset
 from train.checkpoint import (
     ENCODER_BY_REFERENCE,
     CheckpointError,
@@ -33,10 +32,12 @@ def _run(root, data, *, frozen: bool):
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
-    root = tmp_path_factory.mktemp("pack")
-    data = write_toy_dataset(root / "toy", n_images=4, seed=3)
-    return _run(root / "frozen", data, frozen=True), _run(root / "learnt", data, frozen=False)
+def runs(tmp_path_factory, setup):
+    """(the frozen-encoder run's checkpoint, the learnt one's): the learnt one is the run's
+    shared tiny model (tests/infer/conftest.py), read only."""
+    checkpoint, data, _ = setup
+    frozen = _run(tmp_path_factory.mktemp("pack") / "frozen", data, frozen=True)
+    return frozen, checkpoint
 
 
 def _features(model, seed=0):
