@@ -105,17 +105,22 @@ def _plain_world():
     return world
 
 
+def _new_emission_material(name: str):
+    """A new material `name` whose surface is one Emission node (its colour set per object by
+    the pass that uses it)."""
+    mat = bpy.data.materials.new(name)
+    mat.use_nodes = True
+    nt = mat.node_tree
+    nt.nodes.clear()
+    em = nt.nodes.new("ShaderNodeEmission")
+    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    nt.links.new(em.outputs["Emission"], out.inputs["Surface"])
+    return mat
+
+
 def _emission_override():
     mat = bpy.data.materials.get(_OVERRIDE_NAME)
-    if mat is None:
-        mat = bpy.data.materials.new(_OVERRIDE_NAME)
-        mat.use_nodes = True
-        nt = mat.node_tree
-        nt.nodes.clear()
-        em = nt.nodes.new("ShaderNodeEmission")
-        out = nt.nodes.new("ShaderNodeOutputMaterial")
-        nt.links.new(em.outputs["Emission"], out.inputs["Surface"])
-    return mat
+    return mat if mat is not None else _new_emission_material(_OVERRIDE_NAME)
 
 
 def _maps_override():
@@ -123,13 +128,8 @@ def _maps_override():
     coordinates (each hit point in its object's mesh frame, exact: no interpolation)."""
     mat = bpy.data.materials.get(_MAPS_OVERRIDE_NAME)
     if mat is None:
-        mat = bpy.data.materials.new(_MAPS_OVERRIDE_NAME)
-        mat.use_nodes = True
+        mat = _new_emission_material(_MAPS_OVERRIDE_NAME)
         nt = mat.node_tree
-        nt.nodes.clear()
-        em = nt.nodes.new("ShaderNodeEmission")
-        out = nt.nodes.new("ShaderNodeOutputMaterial")
-        nt.links.new(em.outputs["Emission"], out.inputs["Surface"])
         coord = nt.nodes.new("ShaderNodeTexCoord")
         aov = nt.nodes.new("ShaderNodeOutputAOV")
         aov.aov_name = _OBJECT_AOV

@@ -332,15 +332,23 @@ def _occlude_image(r: SceneRenderer, image: int, full_t, totals_t) -> ImageLabel
         full[o.gt_id], totals[o.gt_id] = r.full_silhouette(o.gt_id)
     stats = measure(lp.id_map, full, totals)
     # A same-category occluder visible enough is a target of this image (no requested level).
-    roles = {
+    roles = _visible_same_category(occluders, stats, spec)
+    objects = targets + spec.distractors() + occluders
+    return ImageLabels(image, objects, lp, full, totals, stats, roles)
+
+
+def _visible_same_category(objects, stats, spec) -> dict[int, str]:
+    """{gt_id: "target"} of the same-category (rigid) objects among `objects` that are in the
+    frame and at least spec.same_category_min_visible visible (their label `stats`): a
+    same-category occluder that shows enough of itself is a target of the image, with no
+    requested level."""
+    return {
         o.gt_id: "target"
-        for o in occluders
+        for o in objects
         if o.rigid
         and stats[o.gt_id].full_in
         and 1.0 - stats[o.gt_id].occ_ratio >= spec.same_category_min_visible
     }
-    objects = targets + spec.distractors() + occluders
-    return ImageLabels(image, objects, lp, full, totals, stats, roles)
 
 
 def _measure_view(r: SceneRenderer, image: int) -> ImageLabels:
@@ -359,13 +367,7 @@ def _measure_view(r: SceneRenderer, image: int) -> ImageLabels:
         full[o.gt_id], totals[o.gt_id] = r.full_silhouette(o.gt_id)
     lp = r.label_pass()
     stats = measure(lp.id_map, full, totals)
-    roles = {
-        o.gt_id: "target"
-        for o in objects
-        if o.rigid
-        and stats[o.gt_id].full_in
-        and 1.0 - stats[o.gt_id].occ_ratio >= spec.same_category_min_visible
-    }
+    roles = _visible_same_category(objects, stats, spec)
     return ImageLabels(image, objects, lp, full, totals, stats, roles)
 
 
@@ -424,13 +426,7 @@ def _drop_image(r: SceneRenderer, timer: _Timer) -> tuple[ImageLabels | None, st
             full[o.gt_id], totals[o.gt_id] = r.full_silhouette(o.gt_id)
         stats = measure(lp.id_map, full, totals)
         timer.add("occlusion_search", t)
-        roles = {
-            o.gt_id: "target"
-            for o in occluders
-            if o.rigid
-            and stats[o.gt_id].full_in
-            and 1.0 - stats[o.gt_id].occ_ratio >= spec.same_category_min_visible
-        }
+        roles = _visible_same_category(occluders, stats, spec)
         return ImageLabels(0, order, lp, full, totals, stats, roles), ""
     why = f"drop: {moving} of {params.max_drops} drops not at rest within {params.settle_s} s"
     return None, why + (
