@@ -28,9 +28,12 @@ from testing.presets import REPO_ROOT, TINY_TRAIN
 from testing.toydata import write_toy_dataset
 from train.checkpoint import read_checkpoint, temp_pattern
 
-pytestmark = pytest.mark.slow  # about 60 s on 2 shared cores
+pytestmark = pytest.mark.slow  # about 50 CPU-s
 
-MAX_STEPS = 8
+#: 6 steps: checkpoints at 2, 4 and 6, so that a kill finds none or one to resume from (8 steps
+#: gave one more resume point for 40% more CPU time in every run: 5.2 against 3.7 CPU-s of
+#: training in-process, 2026-12-22).
+MAX_STEPS = 6
 #: A checkpoint every 2 steps and a cosine schedule with warm-up (the learning rate differs per
 #: step, so resuming at a wrong step would show in the log).
 FLAGS = ["--max-steps", str(MAX_STEPS), "--checkpoint_every", "2", "--optim.schedule", "cosine",
