@@ -15,13 +15,18 @@ loss history and the early-stop total together) is all the loop waits for.
 
 from __future__ import annotations
 
+import contextlib
+from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import torch
 
 from infer.config import RefineConfig
-from posecore.diff import axis_angle_to_matrix, rasterize, transform_points
 from posecore.diff.checks import check_tensor
+from posecore.diff.coverage import Coverage, cover_planar
+from posecore.diff.rasterizer import _perspective_correct, _screen_barycentrics, check_inputs
+from posecore.diff.transforms import _axis_angle_to_matrix, _project, _transform_points
 
 #: Feature-map pixels per unit of the (u, v) parameters.
 UV_SCALE = 10.0
@@ -63,22 +68,75 @@ class ImageScores:
         return cls(vf @ f, clutter.to(f.device, f.dtype) @ f, (H, W))
 
 
+@dataclass(frozen=True)
+class _Tables:
+    """Index tables of one mesh for a batch of B (made once per refinement): for the flat
+    (B V 2,) projected vertices, the (B F 3 2,) face-corner entries (`uv`); for the flat
+    (B V,) depths, the (B F 3,) corners (`z`) and the planar (3, B F) rows (`planar`)."""
+
+    faces: torch.Tensor
+    uv: torch.Tensor
+    z: torch.Tensor
+    planar: torch.Tensor
+
+    @classmethod
+    def make(cls, faces: torch.Tensor, B: int, V: int) -> _Tables:
+        rows = torch.arange(B, device=faces.device)[:, None, None] * V + faces  # (B, F, 3)
+        uv = (rows[..., None] * 2 + torch.arange(2, device=faces.device)).reshape(-1)
+        return cls(faces, uv, rows.reshape(-1), rows.reshape(-1, 3).T.contiguous())
+
+
+def _loss_terms(scores: ImageScores, verts_cam: torch.Tensor, K: torch.Tensor, tab: _Tables):
+    """The covered pixels of posed vertices verts_cam (B, V, 3) with the feature map's K
+    (B, 3, 3), back faces culled: (Coverage, differentiable 3D barycentrics (N, 3), vertex ids
+    (N, 3)).
+
+    The differentiable part is the graph of posecore.diff.rasterize op for op (the per-face
+    tables, then the covered faces' rows, screen barycentrics, perspective correction), so
+    that gradients are bit-identical to it; the face selection reads planar copies
+    (posecore.diff.coverage.cover_planar) and the steps' input checks are done once.
+    """
+    H, W = scores.size
+    B, V = verts_cam.shape[:2]
+    F = tab.faces.shape[0]
+    uv = _project(verts_cam, K)  # (B, V, 2)
+    z = verts_cam[..., 2]
+    # flat gathers: their backward is a serial index_add in the corners' order, the
+    # accumulation order of the (B, F, 3, 2) advanced index it replaces
+    tri_uv = uv.reshape(-1).index_select(0, tab.uv).reshape(B * F, 3, 2)
+    tri_z = z.reshape(-1).index_select(0, tab.z).reshape(B * F, 3)
+    with torch.no_grad():
+        uvd = uv.detach()
+        zd = z.detach().reshape(-1)
+        u = uvd[..., 0].reshape(-1).index_select(0, tab.planar.reshape(-1)).reshape(3, -1)
+        v = uvd[..., 1].reshape(-1).index_select(0, tab.planar.reshape(-1)).reshape(3, -1)
+        zp = zd.index_select(0, tab.planar.reshape(-1)).reshape(3, -1)
+        cov = cover_planar(u, v, zp, B, H, W, cull_backfaces=True)
+    lam = _screen_barycentrics(tri_uv.index_select(0, cov.row), cov.pix)
+    bary, _ = _perspective_correct(lam, tri_z.index_select(0, cov.row))
+    vids = tab.faces.index_select(0, cov.row % F)
+    return cov, bary, vids
+
+
+def _scores_at(scores: ImageScores, cov: Coverage, vids: torch.Tensor) -> torch.Tensor:
+    """(N, 3) the vertex scores f . C_v of each covered pixel's three vertices."""
+    HW = scores.size[0] * scores.size[1]
+    flat = (vids * HW + (cov.pixel % HW)[:, None]).reshape(-1)
+    return scores.vertex_scores.reshape(-1).index_select(0, flat).reshape(-1, 3)
+
+
 def object_scores(scores: ImageScores, verts_cam, faces, K):
-    """Object score f . F_bar at every covered pixel of every hypothesis.
+    """Object score f . F_bar at every covered pixel of every hypothesis (back faces culled).
 
     F_bar is the barycentric interpolation of the vertex features; since the dot product is
     linear, f . F_bar = sum_i bary_i (f . C_vi), read from the precomputed vertex scores.
-    Returns (values (N,) differentiable w.r.t. the vertices, flat index (N,) into B * H * W).
+    verts_cam (B, V, 3), faces (F, 3), K (3, 3) of the feature map. Returns (values (N,)
+    differentiable w.r.t. the vertices, flat index (N,) into B * H * W, increasing).
     """
-    H, W = scores.size
-    frag = rasterize(verts_cam, faces, K, (H, W), cull_backfaces=True)
-    flat = frag.pix_to_face.reshape(-1)
-    idx = torch.nonzero(flat >= 0, as_tuple=True)[0]
-    pix = idx % (H * W)
-    vids = faces[flat[idx]]  # (N, 3)
-    per_vertex = scores.vertex_scores[vids, pix[:, None]]  # (N, 3)
-    obj = (frag.bary.reshape(-1, 3)[idx] * per_vertex.to(frag.bary.dtype)).sum(-1)
-    return obj, idx
+    faces, KB, _ = check_inputs(verts_cam, faces, K, scores.size)
+    tab = _Tables.make(faces, *verts_cam.shape[:2])
+    cov, bary, vids = _loss_terms(scores, verts_cam, KB, tab)
+    return (bary * _scores_at(scores, cov, vids).to(bary.dtype)).sum(-1), cov.pixel
 
 
 def render_and_compare_loss(
@@ -96,14 +154,46 @@ def render_and_compare_loss(
         pixel_mask: optional (B, H, W) bool: pixels each hypothesis may claim (multi-object
             reasoning); elsewhere the clutter score stands.
     """
+    faces, KB, _ = check_inputs(verts_cam, faces, K, scores.size)
+    tab = _Tables.make(faces, *verts_cam.shape[:2])
+    return _loss(scores, verts_cam, KB, tab, pixel_mask)
+
+
+def _loss(scores, verts_cam, K, tab, pixel_mask):
+    """`render_and_compare_loss` of checked inputs, K (B, 3, 3), the mesh's _Tables."""
     H, W = scores.size
-    obj, idx = object_scores(scores, verts_cam, faces, K)
-    gain = torch.relu(obj - scores.clutter_score[idx % (H * W)].to(obj.dtype))
+    cov, bary, vids = _loss_terms(scores, verts_cam, K, tab)
+    obj = (bary * _scores_at(scores, cov, vids).to(bary.dtype)).sum(-1)
+    pix = cov.pixel % (H * W)
+    gain = torch.relu(obj - scores.clutter_score.index_select(0, pix).to(obj.dtype))
     if pixel_mask is not None:
-        gain = gain * pixel_mask.reshape(-1)[idx].to(gain.dtype)
+        gain = gain * pixel_mask.reshape(-1).index_select(0, cov.pixel).to(gain.dtype)
     B = verts_cam.shape[0]
-    total = torch.zeros(B, dtype=gain.dtype, device=gain.device).index_add(0, idx // (H * W), gain)
+    total = torch.zeros(B, dtype=gain.dtype, device=gain.device)
+    total = total.index_add(0, cov.pixel // (H * W), gain)
     return 1.0 - total / (H * W)
+
+
+@contextlib.contextmanager
+def one_thread(device: torch.device) -> Iterator[None]:
+    """Run the body on one intra-op thread on a CPU (restored after; a GPU: no change).
+
+    Why: every tensor of a refinement step is tiny (a few thousand numbers), so a second
+    thread never shortens an op; but the ops that do enter a parallel region (MKL's bmm of the
+    3 x 3 rotations, some element-wise kernels) make the other thread spin or wait for a core.
+    On 2 cores shared with other jobs that cost 7x the CPU time and 4-7x the wall time of a
+    step (docs/performance.md). The results are the same (the captured refinement calls of
+    6 images gave bit-identical poses on 1 and 2 threads).
+    """
+    if device.type != "cpu":
+        yield
+        return
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(n)
 
 
 def refine(
@@ -124,8 +214,67 @@ def refine(
     intrinsics (the image's K scaled by the stride). steps and milestones, when given, are
     this call's instead of the config's (the estimator's second round: its own steps at a
     constant lr); the config is not changed. Returns the poses with the lowest loss seen per
-    hypothesis.
+    hypothesis. On a CPU it runs on one thread (`one_thread`).
     """
+    with one_thread(scores.vertex_scores.device):
+        return _refine(scores, verts, faces, K, cam_from_obj_init, config, pixel_mask, steps,
+                       milestones)  # fmt: skip
+
+
+class _Adam:
+    """torch.optim.Adam (no weight decay, amsgrad or maximize) for a few small parameters: its
+    per-parameter arithmetic op for op (`_single_tensor_adam`, the CPU default), so that the
+    poses are bit-identical to it, without its per-step bookkeeping, which cost a step about
+    as much as the rasterizer's face selection."""
+
+    def __init__(self, params: list[torch.Tensor], betas, eps: float = 1e-8) -> None:
+        self.params = params
+        self.beta1, self.beta2 = float(betas[0]), float(betas[1])
+        self.eps = eps
+        self.exp_avg = [torch.zeros_like(p) for p in params]
+        self.exp_avg_sq = [torch.zeros_like(p) for p in params]
+        self.n = 0
+
+    def zero_grad(self) -> None:
+        for p in self.params:
+            p.grad = None
+
+    @torch.no_grad()
+    def step(self, lr: float) -> None:
+        self.n += 1
+        step = float(self.n)
+        bias_correction1 = 1 - self.beta1**step
+        bias_correction2 = 1 - self.beta2**step
+        step_size = lr / bias_correction1
+        bias_correction2_sqrt = bias_correction2**0.5
+        for p, m, v in zip(self.params, self.exp_avg, self.exp_avg_sq, strict=True):
+            g = p.grad
+            if g is None:
+                continue
+            m.lerp_(g, 1 - self.beta1)
+            v.mul_(self.beta2).addcmul_(g, g, value=1 - self.beta2)
+            denom = (v.sqrt() / bias_correction2_sqrt).add_(self.eps)
+            p.addcdiv_(m, denom, value=-step_size)
+
+
+class _MultiStepLR:
+    """torch.optim.lr_scheduler.MultiStepLR's learning rate: lr times gamma at each milestone
+    (gamma to the power n for a milestone listed n times), the same float arithmetic."""
+
+    def __init__(self, lr: float, milestones: list[int], gamma: float) -> None:
+        self.counts = Counter(milestones)
+        self.gamma = gamma
+        self.epoch = 0
+        self.lr = lr * gamma ** self.counts[0] if 0 in self.counts else lr
+
+    def step(self) -> None:
+        self.epoch += 1
+        if self.epoch in self.counts:
+            self.lr = self.lr * self.gamma ** self.counts[self.epoch]
+
+
+def _refine(scores, verts, faces, K, cam_from_obj_init, config, pixel_mask, steps, milestones):
+    """`refine`'s body (its arguments, on the caller's threads)."""
     cfg = config or RefineConfig()
     n_steps = cfg.steps if steps is None else int(steps)
     stones = list(cfg.milestones if milestones is None else milestones)
@@ -136,7 +285,11 @@ def refine(
     t0 = cam_from_obj_init[:, :3, 3].to(dev, dt)
     K = K.to(dev)
     verts, faces = verts.to(dev), faces.to(dev)
+    check_tensor(verts, "verts", (None, 3))
+    faces, KB, _ = check_inputs(verts[None].expand(B, -1, -1), faces, K, scores.size)
+    tab = _Tables.make(faces, B, verts.shape[0])
     if pixel_mask is not None:
+        check_tensor(pixel_mask, "pixel_mask", (B, *scores.size), floating=False)
         pixel_mask = pixel_mask.to(dev)
     if bool((t0[:, 2] <= 0).any()):
         raise ValueError("cam_from_obj_init: expected every object in front of the camera")
@@ -147,11 +300,11 @@ def refine(
     duv = torch.zeros(B, 2, dtype=dt, device=dev, requires_grad=True)
     dlogd = torch.zeros(B, dtype=dt, device=dev, requires_grad=True)
     ones = torch.ones(B, 1, dtype=dt, device=dev)
-    opt = torch.optim.Adam([omega, duv, dlogd], lr=cfg.lr, betas=cfg.betas)
-    sched = torch.optim.lr_scheduler.MultiStepLR(opt, stones, cfg.gamma)
+    opt = _Adam([omega, duv, dlogd], cfg.betas)
+    lr = _MultiStepLR(cfg.lr, stones, cfg.gamma)
 
     def pose():
-        R = axis_angle_to_matrix(omega) @ R0
+        R = _axis_angle_to_matrix(omega) @ R0
         uv = uv0 + UV_SCALE * duv
         ray = torch.cat([uv, ones], 1) @ Kinv.T
         t = ray / ray.norm(dim=1, keepdim=True) * (logd0 + dlogd).exp()[:, None]
@@ -164,7 +317,7 @@ def refine(
     step = 0
     for step in range(1, n_steps + 1):
         R, t = pose()
-        loss = render_and_compare_loss(scores, transform_points(R, t, verts), faces, K, pixel_mask)
+        loss = _loss(scores, _transform_points(R, t, verts), KB, tab, pixel_mask)
         with torch.no_grad():
             better = loss < best_loss
             best_loss = torch.where(better, loss, best_loss)
@@ -175,8 +328,8 @@ def refine(
         history.append(mean_loss)
         opt.zero_grad()
         loss.sum().backward()
-        opt.step()
-        sched.step()
+        opt.step(lr.lr)
+        lr.step()
         if step in stones:
             last_improvement = step  # a smaller lr gets a fresh `patience` to improve
         if total_best < reference_best - cfg.tol * B:

@@ -4,9 +4,9 @@ Two implementations with one contract (`Fragments`):
 
 * `rasterize`: the fast path. Per face, only the pixels of its 2D bounding box are tested
   (faces of a ~1100-vertex cuboid cover a few pixels of a stride-8 feature map); the nearest
-  depth per pixel is a scatter-min; the winning face is a second scatter-min over face indices
-  at that depth (lowest face index wins exact ties). Batched over poses: all proposals of an
-  image render in one call.
+  depth per pixel is a scatter-min; the winning face is a second scatter-min at that depth
+  (lowest face index wins exact ties): posecore.diff.coverage. Batched over poses: all
+  proposals of an image render in one call.
 * `rasterize_reference`: brute force over every (pixel, face) pair by ray casting in camera
   space (solve for the ray's barycentric coordinates on each triangle). Slow and obviously
   correct; tests compare the two, outputs and gradients.
@@ -24,10 +24,10 @@ from dataclasses import dataclass
 import torch
 
 from posecore.diff.checks import check_tensor
+from posecore.diff.coverage import DEFAULT_Z_NEAR, _edge, cover
 from posecore.diff.transforms import project
 
-#: Faces with any vertex closer than this (camera z, length units) are culled.
-DEFAULT_Z_NEAR = 1e-4
+__all__ = ["DEFAULT_Z_NEAR", "Fragments", "check_inputs", "rasterize", "rasterize_reference"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,12 @@ class Fragments:
         return self.pix_to_face >= 0
 
 
+def check_inputs(verts_cam, faces, K, image_size):
+    """The rasterizer's input checks (ValueError naming the argument): (faces as int64,
+    K as (B, 3, 3), (H, W)); for callers that check once and then run a loop of steps."""
+    return _check_inputs(verts_cam, faces, K, image_size)
+
+
 def _check_inputs(verts_cam, faces, K, image_size):
     check_tensor(verts_cam, "verts_cam", (None, None, 3))
     B, V = verts_cam.shape[:2]
@@ -73,13 +79,6 @@ def _check_inputs(verts_cam, faces, K, image_size):
     if len(image_size) != 2 or any(int(s) != s or s <= 0 for s in image_size):
         raise ValueError(f"image_size: expected (H, W) positive integers, got {image_size!r}")
     return faces.long(), K, (int(image_size[0]), int(image_size[1]))
-
-
-def _edge(a: torch.Tensor, b: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
-    """Twice the signed area of triangle (a, b, p); (*, 2) inputs -> (*)."""
-    return (b[..., 0] - a[..., 0]) * (p[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (
-        p[..., 0] - a[..., 0]
-    )
 
 
 def _screen_barycentrics(tri_uv: torch.Tensor, pix: torch.Tensor) -> torch.Tensor:
@@ -164,52 +163,11 @@ def rasterize(
 
 
 def _select_faces(tri_uv, tri_z, H, W, z_near, cull_backfaces) -> torch.Tensor:
-    """The face index map (B, H, W) by bounding-box candidates, scatter-min of depth, then
-    scatter-min of face index among the candidates at the minimum depth."""
+    """The face index map (B, H, W), -1 where empty (posecore.diff.coverage.cover)."""
     B, F = tri_z.shape[:2]
-    dev = tri_uv.device
-    a, b, c = tri_uv.unbind(-2)
-    area = _edge(a, b, c)  # (B, F), > 0 for counter-clockwise on screen (y down)
-    valid = (tri_z > z_near).all(-1) & (area.abs() > 1e-12) & torch.isfinite(area)
-    if cull_backfaces:
-        # Outward CCW faces (right-handed object frame) project clockwise in the y-down image
-        # when seen from outside; they are front faces. Drop the others.
-        valid &= area < 0
-    lo = tri_uv.amin(-2)
-    hi = tri_uv.amax(-2)
-    limit = torch.tensor([W - 1, H - 1], device=dev, dtype=tri_uv.dtype)
-    lo = torch.ceil(lo).clamp(min=0).minimum(limit + 1)
-    hi = torch.floor(hi).minimum(limit).clamp(min=-1)
-    valid &= (hi >= lo).all(-1)
-    bi, fi = torch.nonzero(valid, as_tuple=True)
-    lo_i = lo[bi, fi].long()
-    size = hi[bi, fi].long() - lo_i + 1  # (n, 2): (width, height)
-    counts = size[:, 0] * size[:, 1]
-    pix_to_face = torch.full((B * H * W,), -1, dtype=torch.long, device=dev)
-    total = int(counts.sum())
-    if total == 0:
-        return pix_to_face.reshape(B, H, W)
-    ids = torch.arange(len(counts), device=dev)
-    owner = torch.repeat_interleave(ids, counts, output_size=total)
-    start = torch.cumsum(counts, 0) - counts
-    local = torch.arange(total, device=dev) - start[owner]
-    bw = size[owner, 0]
-    pu = lo_i[owner, 0] + local % bw
-    pv = lo_i[owner, 1] + local // bw
-    cb, cf = bi[owner], fi[owner]
-    pix = torch.stack([pu, pv], dim=-1).to(tri_uv.dtype)
-    lam = _screen_barycentrics(tri_uv[cb, cf], pix)
-    inside = (lam >= 0).all(-1)
-    _, depth = _perspective_correct(lam, tri_z[cb, cf])
-    pid = cb * (H * W) + pv * W + pu
-    pid, depth, cf = pid[inside], depth[inside], cf[inside]
-    zbuf = torch.full((B * H * W,), float("inf"), dtype=depth.dtype, device=dev)
-    zbuf = zbuf.scatter_reduce(0, pid, depth, reduce="amin")
-    win = depth == zbuf[pid]
-    face_buf = torch.full((B * H * W,), F, dtype=torch.long, device=dev)
-    face_buf = face_buf.scatter_reduce(0, pid[win], cf[win], reduce="amin")
-    pix_to_face = torch.where(face_buf == F, pix_to_face, face_buf)
-    return pix_to_face.reshape(B, H, W)
+    cov = cover(tri_uv, tri_z, H, W, z_near, cull_backfaces)
+    pix_to_face = torch.full((B * H * W,), -1, dtype=torch.long, device=tri_uv.device)
+    return pix_to_face.index_copy(0, cov.pixel, cov.row % F).reshape(B, H, W)
 
 
 def rasterize_reference(

@@ -27,6 +27,12 @@ def axis_angle_to_matrix(axis_angle: torch.Tensor) -> torch.Tensor:
     the value and its gradient stay finite at exactly zero.
     """
     check_tensor(axis_angle, "axis_angle", ("...", 3))
+    return _axis_angle_to_matrix(axis_angle)
+
+
+def _axis_angle_to_matrix(axis_angle: torch.Tensor) -> torch.Tensor:
+    """`axis_angle_to_matrix` without the input check (a refinement step's inner loop: the
+    check's finiteness test is a host read)."""
     theta2 = (axis_angle * axis_angle).sum(-1, keepdim=True)[..., None]  # (*, 1, 1)
     small = theta2 < 1e-8
     safe2 = torch.where(small, torch.ones_like(theta2), theta2)
@@ -143,8 +149,15 @@ def transform_points(R: torch.Tensor, t: torch.Tensor, points: torch.Tensor) -> 
     check_tensor(t, "t", (R.shape[0], 3))
     if points.ndim == 2:
         check_tensor(points, "points", (None, 3))
+    else:
+        check_tensor(points, "points", (R.shape[0], None, 3))
+    return _transform_points(R, t, points)
+
+
+def _transform_points(R: torch.Tensor, t: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    """`transform_points` without the input checks (checked once by the caller)."""
+    if points.ndim == 2:
         return torch.einsum("bij,nj->bni", R, points) + t[:, None, :]
-    check_tensor(points, "points", (R.shape[0], None, 3))
     return torch.einsum("bij,bnj->bni", R, points) + t[:, None, :]
 
 
@@ -158,5 +171,10 @@ def project(points: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
     if K.ndim == 2:
         K = K.expand(points.shape[0], 3, 3)
     check_tensor(K, "K", (points.shape[0], 3, 3))
+    return _project(points, K)
+
+
+def _project(points: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
+    """`project` without the input checks, K (B, 3, 3)."""
     uvw = torch.einsum("bij,bnj->bni", K, points)
     return uvw[..., :2] / uvw[..., 2:3]
