@@ -3,7 +3,8 @@
 with proposals refined one by one vs batched, and the whole estimator (infer.estimate: both
 proposal rounds, refinement, flip check, pixel competition, second round) with the default
 config on the 3-object map, and without its flip check, measured in the same run. Prints one
-JSON line.
+JSON line: wall seconds, and CPU seconds (`*_cpu_s*`, time.process_time) of the fine stage and
+the estimator, the figures that mean something on a machine shared with other jobs.
 
 The feature maps of the coarse and fine timings are synthetic (rendered vertex features at
 known poses, testing.features) so that the figures need no trained checkpoint; the network's
@@ -36,13 +37,20 @@ from posecore.cuboid import make_cuboid
 from posecore.pascal3d import Viewpoint
 from testing.features import smooth_vertex_features, synthetic_feature_map
 
+#: CPU seconds (time.process_time: all threads of this process) of the last median_time call
+LAST_CPU: list[float] = [0.0]
+
 
 def median_time(fn, repeats: int) -> float:
-    times = []
+    """The median wall time of `repeats` calls; their median CPU time goes to LAST_CPU[0] (the
+    figure to compare on a machine shared with other jobs)."""
+    times, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    LAST_CPU[0] = float(np.median(cpu))
     return float(np.median(times))
 
 
@@ -110,6 +118,7 @@ def main() -> None:
 
             single = median_time(one_by_one, reps)
             out[f"fine_batched_s_per_object_{n}obj"] = batched / n
+            out[f"fine_batched_cpu_s_per_object_{n}obj"] = LAST_CPU[0] / n
             out[f"fine_one_by_one_s_per_object_{n}obj"] = single / n
         out["fine_steps"] = cfg.steps
         per_obj3 = out["fine_batched_s_per_object_3obj"]
@@ -125,6 +134,7 @@ def main() -> None:
         model = CategoryModel("car", mesh, vf, clutter, cache_dir)
         estimate(fmap, K, [model], icfg)  # warm-up: the cache
         out["estimate_s_3obj"] = median_time(lambda: estimate(fmap, K, [model], icfg), reps)
+        out["estimate_cpu_s_3obj"] = LAST_CPU[0]
         out["estimate_s_per_object_3obj"] = out["estimate_s_3obj"] / 3
         # the front/back flip check's share: the same estimator without it, in the same run
         no_flip = dataclasses.replace(

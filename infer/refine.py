@@ -180,10 +180,12 @@ def one_thread(device: torch.device) -> Iterator[None]:
 
     Why: every tensor of a refinement step is tiny (a few thousand numbers), so a second
     thread never shortens an op; but the ops that do enter a parallel region (MKL's bmm of the
-    3 x 3 rotations, some element-wise kernels) make the other thread spin or wait for a core.
-    On 2 cores shared with other jobs that cost 7x the CPU time and 4-7x the wall time of a
-    step (docs/performance.md). The results are the same (the captured refinement calls of
-    6 images gave bit-identical poses on 1 and 2 threads).
+    3 x 3 rotations, some element-wise kernels) make the other thread spin or wait for a core:
+    on 2 cores shared with other jobs a step took 7x the CPU time and 4-7x the wall time
+    (docs/performance.md, Inference). It also makes the refinement's results independent of
+    the machine's core count: on 2 threads its float round-off differs from 1 thread's, and
+    refinement amplifies round-off into different local minima for some hypotheses (on the
+    96 ladder images of issue #26: accuracy per level equal within the eval's intervals).
     """
     if device.type != "cpu":
         yield
