@@ -202,10 +202,11 @@ def _sample(overrides: dict, scene_id: int = 0):
     return cfg, sample_scene(cfg, pool, load_template(cfg.template), bundled_hdris(), 5, scene_id)
 
 
+@pytest.mark.bpy  # the sampler draws from bpy's bundled HDRIs (never skipped in CI)
 def test_sampled_views_keep_view_0_and_see_every_target():
-    hdris = pytest.importorskip("synth.sampler").bundled_hdris()
-    if not hdris:
-        pytest.skip("bpy's bundled HDRIs are not installed")
+    from synth.sampler import bundled_hdris
+
+    assert bundled_hdris(), "bpy's bundled HDRIs are not installed"
     for scene_id in range(4):
         _, one = _sample({"roll_deg": (0.0, 30.0)}, scene_id)
         cfg, many = _sample({"roll_deg": (0.0, 30.0), "views_per_scene": 4}, scene_id)
