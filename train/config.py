@@ -77,6 +77,11 @@ class DataConfig:
         4, "a vertex counts as on the visible mask within this many pixels of it"
     )
     background_samples: int = _f(5, "background features per image, outside the object")
+    occluder_samples: int = _f(
+        0,
+        "more background features per image from the occluders over the object: stride-8 "
+        "cells wholly inside its full mask and outside every visible mask (0: none)",
+    )
     workers: int = _f(2, "DataLoader worker processes (0: load in the main process)")
     max_resample: int = _f(20, "attempts to replace a bad or empty sample before giving up")
 
@@ -366,6 +371,7 @@ class TrainConfig:
             "data.val_max_images": (d.val_max_images, 1),
             "data.max_resample": (d.max_resample, 0),
             "data.mask_margin_px": (d.mask_margin_px, 0),
+            "data.occluder_samples": (d.occluder_samples, 0),
             "data.min_visible_vertices": (d.min_visible_vertices, 1),
             "model.feature_dim": (self.model.feature_dim, 1),
             "model.decoder_channels": (self.model.decoder_channels, 1),

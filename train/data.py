@@ -20,7 +20,9 @@ A sample is one labelled object of one image. Per sample, all in the training ca
   image (every test per vertex, no any/all confusion), and on the object's visible mask
   (dilated by data.mask_margin_px) where the dataset has one.
 * background pixels: centres of stride-8 cells that no same-category object covers (cuboid
-  silhouette or full mask, dilated by one cell), data.background_samples of them.
+  silhouette or full mask, dilated by one cell), data.background_samples of them; then
+  data.occluder_samples more from the cells wholly covered by what occludes the target
+  (`occluder_cells`: inside its full mask, outside every visible mask), none by default.
 
 Randomness: every sample carries its own seed (`SampleKey.seed`), drawn by `StepSampler` from
 (config seed, step, micro-batch, rank), so a sample is reproducible alone, the data order
@@ -388,12 +390,21 @@ class ObjectSampleDataset(Dataset):
         free = np.flatnonzero(~cells)
         n_bg = self.data.background_samples
         pick = rng.choice(free, size=min(n_bg, free.size), replace=False) if free.size else free
-        bg_uv = np.zeros((n_bg, 2), np.float32)
-        bg_valid = np.zeros(n_bg, bool)
+        n_occ = self.data.occluder_samples
+        bg_uv = np.zeros((n_bg + n_occ, 2), np.float32)
+        bg_valid = np.zeros(n_bg + n_occ, bool)
         gw = W // s
         bg_uv[: pick.size, 0] = (pick % gw) * s + (s - 1) / 2.0  # cell centre, pixel units
         bg_uv[: pick.size, 1] = (pick // gw) * s + (s - 1) / 2.0
         bg_valid[: pick.size] = True
+        if n_occ:
+            # Drawn last, so that with occluder_samples 0 every other draw is as before.
+            occ = np.flatnonzero(occluder_cells(img, s))
+            pick = rng.choice(occ, size=min(n_occ, occ.size), replace=False) if occ.size else occ
+            rows = slice(n_bg, n_bg + pick.size)
+            bg_uv[rows, 0] = (pick % gw) * s + (s - 1) / 2.0
+            bg_uv[rows, 1] = (pick // gw) * s + (s - 1) / 2.0
+            bg_valid[rows] = True
         return {
             "uv": torch.from_numpy(uv.astype(np.float32)),
             "visible": torch.from_numpy(vis),
@@ -443,6 +454,30 @@ class ObjectSampleDataset(Dataset):
             f"no usable sample after {self.data.max_resample + 1} attempts from "
             f"{self.index.sources[source].path} (files unreadable, or objects not visible)"
         )
+
+
+def occluder_cells(img: LabelledImage, stride: int = FEATURE_STRIDE) -> np.ndarray:
+    """(H / stride, W / stride) bool: the feature cells whose every pixel lies inside the
+    target's (object 0's) full mask, outside its visible mask and outside the full masks of
+    the other objects of its category (objects with a pose): what covers the target that is
+    not the category itself (an occluder in front of it, or an erased rectangle). All False
+    where the target has no full or no visible mask.
+
+    Why these are sampled as background (data.occluder_samples): at test time the occluder's
+    pixels lie inside the target's rendered silhouette, where the fine stage compares them
+    with the vertex features and the clutter model; the ordinary background cells keep away
+    from every silhouette, so without these no occluder over an object is ever a negative.
+    """
+    H, W = img.height, img.width
+    shape = (H // stride, stride, W // stride, stride)
+    masks, visib = img.masks or [], img.masks_visib or []
+    if not masks or masks[0] is None or not visib or visib[0] is None:
+        return np.zeros(shape[::2], bool)
+    covered = masks[0] & ~visib[0]
+    for m, pose in zip(masks[1:], img.cam_from_obj[1:], strict=True):
+        if m is not None and pose is not None:
+            covered &= ~m
+    return covered.reshape(shape).all(axis=(1, 3))
 
 
 def _side_ops(a: AugmentConfig) -> bool:

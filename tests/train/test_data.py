@@ -16,7 +16,7 @@ from posecore.cuboid import mirror_vertex_map
 from posecore.diff import transform_points, vertex_visibility
 from testing.toydata import write_toy_dataset
 from train.config import DataConfig, DataSource
-from train.data import ObjectSampleDataset, collate
+from train.data import ObjectSampleDataset, _side_streams, collate, occluder_cells
 from train.index import DataError, SampleKey, StepSampler, build_index, validation_keys
 from train.memory import NeuralMeshBank
 from train.photometric import color_jitter
@@ -273,3 +273,65 @@ def test_validation_list_is_the_same_for_every_seed(tiny_config, tmp_path):
     cfg = tiny_config()
     cfg.data.sources = [DataSource(str(moved))]
     assert _val_refs(build_index(cfg.data)) == _val_refs(index)
+
+
+# --------------------------------------------------------------------------- occluder cells
+
+
+def test_occluder_cells_known_values():
+    """4 x 6 cells of 2 x 2 pixels: the target's full mask is the left 4 columns of cells, its
+    visible mask the top row of them; another car (with a pose) covers cell column 3, and an
+    unlabelled entry (no pose: background replacement's foreground) covers everything."""
+    H, W, s = 8, 12, 2
+    full = np.zeros((H, W), bool)
+    full[:, :8] = True
+    visib = np.zeros((H, W), bool)
+    visib[:2, :8] = True
+    visib[2, 0] = True  # one pixel of cell (1, 0) is visible: that cell is not wholly covered
+    other = np.zeros((H, W), bool)
+    other[:, 6:] = True
+    T = np.eye(4)
+    img = imageops.LabelledImage(
+        np.zeros((H, W, 3), np.uint8), np.eye(3), [T, T, None],
+        [full, other, np.ones((H, W), bool)], [visib, None, None],
+    )  # fmt: skip
+    expected = np.zeros((4, 6), bool)
+    expected[1:, :3] = True  # rows 1-3 of cell columns 0-2 ...
+    expected[1, 0] = False  # ... but cell (1, 0) has a visible pixel
+    assert np.array_equal(occluder_cells(img, s), expected)
+    # No visible mask of the target, or no full mask: nothing is known to cover it.
+    no_vis = imageops.LabelledImage(img.rgb, img.K, [T], [full], [None])
+    assert not occluder_cells(no_vis, s).any()
+    assert not occluder_cells(imageops.LabelledImage(img.rgb, img.K, [T]), s).any()
+
+
+def test_occluder_samples_lie_on_what_covers_the_target_and_change_nothing_else(tiny_config):
+    """With erasing over the object (the toy set has no occluders), occluder_samples adds rows
+    on erased cells of the full mask; every other label and the first background rows are
+    those of occluder_samples 0 (drawn last, from the same generator)."""
+    aug = {"augment__erase_p": 1.0, "augment__erase_area": [0.3, 0.5], "augment__erase_count": 2}
+    off, _ = _dataset(tiny_config(**aug))
+    on, _ = _dataset(tiny_config(**aug, data__occluder_samples=4))
+    n_bg = off.data.background_samples
+    found = 0
+    for i in range(6):
+        key = SampleKey(0, i, 71 + i)
+        a, b = off[key], on[key]
+        for k in ("image", "K", "cam_from_obj", "uv", "visible"):
+            assert torch.equal(a[k], b[k]), k
+        assert torch.equal(a["bg_uv"], b["bg_uv"][:n_bg])
+        assert torch.equal(a["bg_valid"], b["bg_valid"][:n_bg])
+        assert b["bg_uv"].shape == (n_bg + 4, 2)
+        rows = b["bg_valid"][n_bg:].numpy()
+        uv = b["bg_uv"][n_bg:].numpy()[rows]
+        found += len(uv)
+        # Recompute the cells from the sample's own augmented image: same draw, same masks.
+        rng = np.random.default_rng(key.seed)
+        ref = on.refs(0)[i]
+        side = _side_streams(rng)
+        img = on._augment(on._fit_canvas(on._load(0, ref), rng), rng, side, False, ref.category)
+        cells = occluder_cells(img, 8)
+        cu, cv = (uv // 8).astype(int).T
+        assert cells[cv, cu].all()
+        assert len(np.unique(cv * cells.shape[1] + cu)) == len(uv)  # no cell twice
+    assert found > 0
