@@ -21,9 +21,13 @@ error and ADD-S, posecore.metrics), in the matching, the accuracies and mAP alik
 
 Confusions (`confusions`, class Confusions): an estimate of category A that claims no target
 of A but falls within the matching gate of a target of category B (ADD over B's keypoints
-below B's diameter) is a confusion A -> B; counted per pair, with their share among the
-estimates that claimed a target of any category. The Markdown gives them a line when the
-predicted images hold more than one category.
+below B's diameter) or, failing that, lies on a target of B's pixels (the 2D rule of
+infer.matching: B's visible pixels hold most, and at least half, of the estimate's cuboid
+silhouette) is a confusion A -> B; counted per pair, with their share among the estimates that
+claimed a target of any category. The 2D rule catches what the 3D gate misses between
+categories of different sizes: a car estimate fitted to a bus's pixels sits nearer the camera
+than the bus, beyond the bus's gate. The Markdown gives them a line when the predicted images
+hold more than one category.
 
 mAP (posecore.metrics.mean_average_precision): a true positive needs rotation error below
 --rot-threshold (radians, default pi/3) and ADD below --add-threshold: a plain number = a
@@ -84,7 +88,13 @@ from pathlib import Path
 import numpy as np
 
 from infer import predictions as preds
-from infer.matching import frame_labels, match_to_targets
+from infer.matching import (
+    cuboid_silhouette,
+    frame_labels,
+    match_to_targets,
+    owner_map,
+    pixel_owner_claims,
+)
 from infer.paths import check_output_file, check_overlaps
 from infer.reliability import plot_reliability, reliability
 from posecore import metrics, records
@@ -193,7 +203,7 @@ def evaluate(
                         key, frame, requested, by_image[key], info, kps, sym, dets, gts
                     )
                     calibration += _probability_labels(by_image[key], frame, info, kps)
-                    confusion.add(frame, by_image[key])
+                    confusion.add(frame, by_image[key], scene)
 
     def ap(cat: str, level: int | None = None, add: AddThreshold = add_thr) -> float:
         """The category's AP; with a level, on the images holding a target of that level,
@@ -255,7 +265,16 @@ class Confusions:
     over B's keypoints below B's diameter, modulo B's symmetry) is a confusion A -> B. The
     left-over estimates of A try the other categories in name order, each claiming at most
     one target of one category; B ranges over every category of the dataset, so a car
-    model's estimate on a bus counts even when the model knows no bus."""
+    model's estimate on a bus counts even when the model knows no bus.
+
+    The estimates of A still left then go through the 2D rule (infer.matching
+    pixel_owner_claims): an estimate whose cuboid silhouette (A's keypoints) lies mostly, and
+    at least half, on the visible pixels of a target of B not yet claimed by an estimate of A
+    is a confusion A -> B. An estimate lying on a target of its own category (a duplicate),
+    on an occluder or on the background is none. The pixels' owners are the visible masks
+    (mask_visib/, when dataset.json's `files` declares them), else the labelled objects'
+    cuboid silhouettes painted far to near (by the depth of their origins) over the image's
+    size, read from its rgb file (or, without one, taken as 2 x the principal point + 1)."""
 
     def __init__(self, info: records.DatasetInfo) -> None:
         self.info = info
@@ -271,26 +290,81 @@ class Confusions:
                                 diagonal(kp.min(0), kp.max(0)),
                                 self.info.categories[cat].symmetry)  # fmt: skip
 
-    def add(self, frame: records.FrameRecord, im: preds.ImagePrediction) -> None:
-        """Count one labelled image's estimates (im) against its targets (frame)."""
-        targets: dict[str, list[np.ndarray]] = defaultdict(list)
-        for o in frame.objects:
+    def add(
+        self, frame: records.FrameRecord, im: preds.ImagePrediction, scene: Path | None = None
+    ) -> None:
+        """Count one labelled image's estimates (im) against its targets (frame); scene: its
+        scene folder (for the visible masks or the image's size of the 2D rule)."""
+        targets: dict[str, list[tuple[int, np.ndarray]]] = defaultdict(list)  # (gt_id, pose)
+        for gt_id, o in enumerate(frame.objects):
             if _is_target(o) and o.cam_from_obj is not None:
-                targets[self.info.category_of(o.obj_id)].append(o.cam_from_obj)
+                targets[self.info.category_of(o.obj_id)].append((gt_id, o.cam_from_obj))
         ests = sorted(im.objects, key=lambda o: -o.score)
         self.categories |= set(targets) | {o.category for o in ests}
+        owner: np.ndarray | None = None  # the pixels' owners, made once for the image
         for a in sorted({o.category for o in ests}):
             left = [o for o in ests if o.category == a]
             if a in self.kps:
-                claims = self._claims(left, targets.get(a, []), a)
+                claims = self._claims(left, [T for _, T in targets.get(a, [])], a)
                 self.own += sum(c is not None for c in claims)
                 left = [o for o, c in zip(left, claims, strict=True) if c is None]
+            taken: set[int] = set()  # the gt_ids of other categories claimed by an estimate of A
             for b in sorted(targets):
                 if b == a or not left:
                     continue
-                claims = self._claims(left, targets[b], b)
+                claims = self._claims(left, [T for _, T in targets[b]], b)
                 self.pairs[f"{a}->{b}"] += sum(c is not None for c in claims)
+                taken |= {targets[b][c[0]][0] for c in claims if c is not None}
                 left = [o for o, c in zip(left, claims, strict=True) if c is None]
+            others = {g: b for b, ts in targets.items() if b != a for g, _ in ts if g not in taken}
+            if not left or not others or a not in self.kps:
+                continue  # no estimate, no target or no cuboid for the 2D rule
+            if owner is None:
+                owner = self._owner(frame, scene)
+            hw = (int(owner.shape[0]), int(owner.shape[1]))
+            sils = [cuboid_silhouette(o.cam_from_obj, frame.camera.K, self.kps[a], hw)
+                    for o in left]  # fmt: skip
+            for c in pixel_owner_claims(sils, owner, set(others)):
+                if c is not None:
+                    self.pairs[f"{a}->{others[c[0]]}"] += 1
+
+    def _owner(self, frame: records.FrameRecord, scene: Path | None) -> np.ndarray:
+        """The image's owner_map over gt_ids: its visible masks when the dataset declares them,
+        else its labelled objects' silhouettes painted far to near (class docstring)."""
+        files = self.info.files or ()
+        if scene is not None and "mask_visib" in files:
+            masks = {g: records.read_mask(records.mask_path(scene, frame.im_id, g, visible=True))
+                     for g in range(len(frame.objects))}  # fmt: skip
+            shapes = {m.shape for m in masks.values()}
+            if len(shapes) > 1:
+                raise records.RecordError(
+                    f"{scene / 'mask_visib'}: image {frame.im_id}'s visible masks differ in "
+                    f"shape: {sorted(shapes)}"
+                )
+            if masks:
+                h, w = shapes.pop()
+                return owner_map(masks, (h, w))
+        shape = self._image_shape(frame, scene)
+        cat = self.info.category_of
+        posed = [(g, o.cam_from_obj, cat(o.obj_id)) for g, o in enumerate(frame.objects)
+                 if o.cam_from_obj is not None and cat(o.obj_id) in self.kps]  # fmt: skip
+        posed.sort(key=lambda p: -float(p[1][2, 3]))  # far first: the nearer is painted last
+        return owner_map({g: cuboid_silhouette(T, frame.camera.K, self.kps[c], shape)
+                          for g, T, c in posed}, shape)  # fmt: skip
+
+    @staticmethod
+    def _image_shape(frame: records.FrameRecord, scene: Path | None) -> tuple[int, int]:
+        """(H, W) of the image: its rgb file's header, else 2 x the principal point + 1."""
+        if scene is not None:
+            try:
+                from PIL import Image
+
+                with Image.open(records.find_rgb(scene, frame.im_id)) as img:
+                    return img.height, img.width
+            except (records.RecordError, OSError):
+                pass  # labels without images (hand-written test sets): the principal point
+        K = frame.camera.K
+        return int(round(2 * K[1, 2])) + 1, int(round(2 * K[0, 2])) + 1
 
     def section(self) -> dict:
         """{categories, pairs {"A->B": count}, confused, matched (estimates that claimed a
@@ -561,8 +635,8 @@ def markdown_table(result: dict) -> str:
         share = "-" if con["share"] is None else f"{100 * con['share']:.1f}%"
         pairs = ", ".join(f"{k} {v}" for k, v in con["pairs"].items()) or "none"
         lines += ["", f"Cross-category confusions (an estimate of A on a target of B, by the "
-                  f"matching gate of B): {con['confused']} of {con['matched']} matched estimates "
-                  f"({share}): {pairs}."]  # fmt: skip
+                  f"matching gate of B or on B's pixels): {con['confused']} of {con['matched']} "
+                  f"matched estimates ({share}): {pairs}."]  # fmt: skip
     cal = result.get("calibration")
     if cal and cal["n"]:
         lines += ["", f"Calibrated probabilities: {cal['n']} estimates, {cal['positives']} of "
