@@ -250,13 +250,14 @@ def _run(args: argparse.Namespace, stages: Stages) -> None:
 def _level_splits(
     data: Path, prefix: str, scenes: int, seed: int, common: list[str]
 ) -> list[list[str]]:
-    """`c2f synth` commands of splits PREFIX_L0 .. PREFIX_L3 (configs/synth/demo_test.yaml):
-    the same scenes (seed) at every level, only the occluders differ."""
+    """The `c2f synth` command of splits PREFIX_L0 .. PREFIX_L3 (configs/synth/demo_test.yaml):
+    the same scenes (seed) at every level, only the occluders differ. One command renders all
+    four with one pool of Blender workers (a worker's start costs more than a tiny scene)."""
+    levels = ",".join(str(lv) for lv in LEVELS)
     return [
         _c2f("synth", "--config", "configs/synth/demo_test.yaml", "--out", str(data),
-             "--scenes", str(scenes), "--seed", str(seed), "--split", f"{prefix}_L{lv}",
-             "--occlusion-level", str(lv), *common)
-        for lv in LEVELS
+             "--scenes", str(scenes), "--seed", str(seed), "--split", f"{prefix}_L{{level}}",
+             "--occlusion-level", levels, *common)
     ]  # fmt: skip
 
 

@@ -254,15 +254,16 @@ def _use_tmpdir(path: Path) -> None:
 
 
 def _init_worker(
-    cfg: SynthConfig,
+    cfgs: dict[str, SynthConfig],
     base_seed: int,
     out: str,
-    split: str,
     threads: int,
     parent_pid: int | None = None,
     tmp_root: str | None = None,
     device: str = "cpu",
 ) -> None:
+    """A Blender worker's state for the splits of one run: `cfgs` maps each split to its
+    config (the same but for the occlusion settings, so one pool and template serve all)."""
     # The parent alone handles Ctrl-C (the terminal sends SIGINT to the whole process group)
     # and stops its workers itself; a worker must not die with a traceback of its own.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -280,12 +281,12 @@ def _init_worker(
         render_device = passes.resolve_device(device)
     except ValueError as exc:  # reported by the first scene (an initializer error breaks the pool)
         render_device = DeviceUnavailable(str(exc))
+    cfg = next(iter(cfgs.values()))
     _WORKER.update(
         device=render_device,
-        cfg=cfg,
+        cfgs=cfgs,
         base_seed=base_seed,
         out=Path(out),
-        split=split,
         threads=threads,
         pool=build_pool(cfg, base_seed),
         template=load_template(cfg.template),
@@ -296,7 +297,7 @@ def _init_worker(
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # in case importing bpy set a handler
 
 
-def _render_one(scene_id: int):
+def _render_one(split: str, scene_id: int):
     from synth.blender import scene as bscene
     from synth.blender.worker import render_scene
     from synth.sampler import sample_scene
@@ -304,17 +305,18 @@ def _render_one(scene_id: int):
     w = _WORKER
     if isinstance(w["device"], Exception):
         raise w["device"]
+    cfg = w["cfgs"][split]
     t0, c0 = time.perf_counter(), time.process_time()
     result = SceneResult(scene_id, False, reason="no layout met the occlusion levels")
-    layouts = MAX_LAYOUTS if w["cfg"].occlusion.level != "ladder" else MAX_LADDER_LAYOUTS
+    layouts = MAX_LAYOUTS if cfg.occlusion.level != "ladder" else MAX_LADDER_LAYOUTS
     for attempt in range(layouts):
         spec = sample_scene(
-            w["cfg"], w["pool"], w["template"], w["hdris"], w["base_seed"], scene_id, attempt
+            cfg, w["pool"], w["template"], w["hdris"], w["base_seed"], scene_id, attempt
         )
-        out_dir = records.scene_dir(w["out"], w["split"], scene_id)
+        out_dir = records.scene_dir(w["out"], split, scene_id)
         result = render_scene(
-            spec, out_dir, w["textures"], w["cfg"].image_format, w["threads"], w["device"],
-            tuple(w["cfg"].label_maps),
+            spec, out_dir, w["textures"], cfg.image_format, w["threads"], w["device"],
+            tuple(cfg.label_maps),
         )  # fmt: skip
         bscene.purge_orphans()
         if result.ok:
@@ -531,49 +533,161 @@ def run(
     removes their half-written scenes; finished scenes stay, so the same call resumes. Workers
     also die with this process however it ends (die_with_parent).
     """
+    summaries = run_splits([(split, cfg)], out, scenes, base_seed, workers, shard, progress, device)
+    return summaries[split]
+
+
+def check_split_configs(jobs: list[tuple[str, SynthConfig]]) -> None:
+    """Refuse (ValueError) the splits of one run unless they have distinct names and configs
+    that differ in their occlusion settings only (one dataset, one model pool: write_header)."""
+    if not jobs:
+        raise ValueError("--split: expected at least one split")
+    names = [name for name, _ in jobs]
+    for name in names:
+        check_split(name)
+    if len(set(names)) != len(names):
+        raise ValueError(f"--split: expected distinct split names, got {names}")
+    plains = [to_plain(cfg) for _, cfg in jobs]
+    for plain in plains:
+        plain.pop("occlusion")
+    for name, plain in zip(names[1:], plains[1:], strict=True):
+        if plain != plains[0]:
+            diff = sorted(
+                k for k in set(plain) | set(plains[0]) if plain.get(k) != plains[0].get(k)
+            )
+            raise ValueError(
+                f"--split {name}: the splits of one run may differ in their occlusion settings "
+                f"only, this one differs from {names[0]} in {diff}"
+            )
+
+
+def _check_existing_splits(out: Path, jobs: list[tuple[str, SynthConfig]]) -> None:
+    """Before anything is written: a split of `jobs` that `out`'s dataset.json holds with other
+    occlusion settings is refused (ValueError), so no other split's header is added first."""
+    if not (out / "dataset.json").is_file():
+        return
+    try:
+        info = records.read_dataset_info(out)
+    except records.RecordError:
+        return  # prepare_out names the defect
+    splits = info.generator.get("splits", {}) if isinstance(info.generator, dict) else {}
+    for name, cfg in jobs:
+        occlusion = to_plain(cfg)["occlusion"]
+        if (
+            isinstance(splits, dict)
+            and splits.get(name, {}).get("occlusion", occlusion) != occlusion
+        ):
+            raise ValueError(f"--split {name}: exists with other occlusion settings in {out}")
+
+
+class _Tally:
+    """One split's counts while its scenes come back (finished into a Summary)."""
+
+    def __init__(self, summary: Summary):
+        self.summary = summary
+        self.levels: Counter = Counter()
+        self.dropped_at: Counter = Counter()
+        self.cats: Counter = Counter()
+        self.stage: Counter = Counter()
+        self.passes = 0
+
+    def add(self, res: SceneResult) -> None:
+        s = self.summary
+        if res.ok:
+            s.rendered += 1
+            s.images += res.images
+            s.first_attempt += res.attempt == 0
+            self.levels.update(str(v) for v in res.levels)
+            self.cats.update(res.categories.values())
+            self.stage.update(res.seconds)
+            self.passes += res.label_passes
+        else:
+            s.dropped += 1
+            if res.failed_level is not None:
+                self.dropped_at[str(res.failed_level)] += 1
+
+    def finish(self, wall_seconds: float) -> Summary:
+        s = self.summary
+        s.targets_per_level = dict(sorted(self.levels.items()))
+        s.dropped_at_level = dict(sorted(self.dropped_at.items()))
+        s.targets_per_category = dict(sorted(self.cats.items()))
+        n = max(1, s.rendered)
+        s.stage_seconds_per_scene = {k: v / n for k, v in sorted(self.stage.items())}
+        s.seconds_per_scene = self.stage.get("total", 0.0) / n
+        s.label_passes_per_scene = self.passes / n
+        s.wall_seconds = wall_seconds
+        return s
+
+
+def run_splits(
+    jobs: list[tuple[str, SynthConfig]],
+    out: str | Path,
+    scenes: int,
+    base_seed: int,
+    workers: int = 1,
+    shard: tuple[int, int] = (0, 1),
+    progress: bool = True,
+    device: str = "cpu",
+) -> dict[str, Summary]:
+    """Render scenes [0, scenes) of this shard into each split of `jobs` ([(split, config)],
+    configs differing in their occlusion settings only: check_split_configs) with one pool
+    of workers; returns {split: Summary}, each written to its synth_summary file as `run`
+    writes it (wall_seconds: the whole call's).
+
+    The files are those of one `run` per split in the order of `jobs` (the splits' headers
+    are added in that order, which fixes their scaled obj_ids): byte for byte, but for the
+    summaries' timings. Errors and resume as `run`; bad input raises before anything is written.
+    """
     from tqdm import tqdm
 
     t_start = time.perf_counter()
     out = Path(out)
-    check_split(split)
+    check_split_configs(jobs)
+    cfg = jobs[0][1]
     check_user_assets(cfg.hdris, cfg.backdrops, cfg.textures, cfg.meshes, cfg.categories,
                       cfg.mesh_settings)  # fmt: skip
     device = probe_device(device)
     pool = build_pool(cfg, base_seed)
-    prepare_out(out, cfg, pool, base_seed, split)
+    _check_existing_splits(out, jobs)
+    for split, split_cfg in jobs:
+        prepare_out(out, split_cfg, pool, base_seed, split)
     for category, folder in pool.fallback.items():  # once, here: the workers rebuild the pool
         print(
             f"c2f synth: no mesh folder {folder} for {category!r}: using its built-in shapes",
             file=sys.stderr,
         )
-    split_dir = out / split
-    _clean_stale(split_dir, shard)
     index, count = shard
-    summary_name = f"synth_summary_{split}_shard{index}of{count}.json"
-    _remove_tmp_files(out, f".{summary_name}.*.tmp")
+    mine = [s for s in range(scenes) if s % count == index]
+    tallies: dict[str, _Tally] = {}
+    todo: list[tuple[str, int]] = []
+    for split, _ in jobs:
+        _clean_stale(out / split, shard)
+        _remove_tmp_files(out, f".{_summary_name(split, shard)}.*.tmp")
+        left = [
+            s
+            for s in mine
+            if not (records.scene_dir(out, split, s) / "scene_gt_c2f.json").is_file()
+        ]
+        todo += [(split, s) for s in left]
+        tallies[split] = _Tally(
+            Summary(
+                requested=len(mine),
+                skipped_existing=len(mine) - len(left),
+                skipped_meshes=len(pool.skipped),
+            )
+        )
     _remove_tmp_files(out, ".dataset.json.*.tmp", min_age_s=60.0)
     clean_stale_tmp()  # worker temp folders of killed runs, this one's or others'
-    mine = [s for s in range(scenes) if s % count == index]
-    todo = [
-        s for s in mine if not (records.scene_dir(out, split, s) / "scene_gt_c2f.json").is_file()
-    ]
-    summary = Summary(
-        requested=len(mine),
-        skipped_existing=len(mine) - len(todo),
-        skipped_meshes=len(pool.skipped),
-    )
     threads = max(1, (os.cpu_count() or 1) // max(1, workers))
-    levels: Counter = Counter()
-    dropped_at: Counter = Counter()
-    cats: Counter = Counter()
-    stage: Counter = Counter()
-    passes_total = 0
+    cfgs = dict(jobs)
+    dropped = 0
     bar = tqdm(total=len(todo), desc="scenes", unit="scene", disable=not progress)
     # Workers are replaced every `restart_every` scenes (flat memory) by running the scenes in
     # chunks, each with a fresh executor: ProcessPoolExecutor's own max_tasks_per_child can
     # stop replacing workers on Python 3.11 and hang. A worker that dies (a Blender crash)
     # breaks its executor instead of hanging it; finished scenes are on disk, so re-running
-    # the same command resumes.
+    # the same command resumes. One pool serves every split: a worker's start (bpy, the
+    # model pool) costs seconds, a tiny scene about one.
     chunk = max(1, workers) * cfg.restart_every
     tmp_root: Path | None = None
     try:
@@ -586,65 +700,60 @@ def run(
                     mp_context=mp.get_context("spawn"),
                     initializer=_init_worker,
                     initargs=(
-                        cfg,
+                        cfgs,
                         base_seed,
                         str(out),
-                        split,
                         threads,
                         os.getpid(),
                         str(tmp_root),
                         device,
                     ),  # fmt: skip
                 )
-                futures = {executor.submit(_render_one, sid): sid for sid in todo[c0 : c0 + chunk]}
+                futures = {
+                    executor.submit(_render_one, split, sid): (split, sid)
+                    for split, sid in todo[c0 : c0 + chunk]
+                }
                 for fut in as_completed(futures):
+                    split, sid = futures[fut]
+                    where = f"scene {sid}" if len(jobs) == 1 else f"scene {sid} of {split}"
                     try:
                         res = fut.result()
                     except BrokenProcessPool:
                         raise WorkerDied(
-                            f"a Blender worker died while rendering scene {futures[fut]}; "
+                            f"a Blender worker died while rendering {where}; "
                             "finished scenes are kept: re-run the same command to resume"
                         ) from None
                     except DeviceUnavailable as exc:  # bad input: --device (exit 2)
                         raise ValueError(str(exc)) from None
                     except Exception as exc:  # a failed run (exit 1), never "bad input"
-                        raise RuntimeError(f"scene {futures[fut]} failed: {exc!r}") from exc
-                    if res.ok:
-                        summary.rendered += 1
-                        summary.images += res.images
-                        summary.first_attempt += res.attempt == 0
-                        levels.update(str(v) for v in res.levels)
-                        cats.update(res.categories.values())
-                        stage.update(res.seconds)
-                        passes_total += res.label_passes
-                    else:
-                        summary.dropped += 1
-                        if res.failed_level is not None:
-                            dropped_at[str(res.failed_level)] += 1
+                        raise RuntimeError(f"{where} failed: {exc!r}") from exc
+                    tallies[split].add(res)
+                    dropped += not res.ok
                     bar.update(1)
                     elapsed = bar.format_dict["elapsed"] or 1e-9
                     bar.set_postfix(scenes_per_min=f"{60 * bar.n / elapsed:.1f}",
-                                    dropped=summary.dropped)  # fmt: skip
+                                    dropped=dropped)  # fmt: skip
                 executor.shutdown(wait=True)
             except BaseException:
                 _stop_workers(executor)
-                _clean_stale(split_dir, shard)  # the killed workers' half-written scenes
+                for split, _ in jobs:  # the killed workers' half-written scenes
+                    _clean_stale(out / split, shard)
                 raise
     finally:
         bar.close()
         if tmp_root is not None:
             shutil.rmtree(tmp_root, ignore_errors=True)
-    summary.targets_per_level = dict(sorted(levels.items()))
-    summary.dropped_at_level = dict(sorted(dropped_at.items()))
-    summary.targets_per_category = dict(sorted(cats.items()))
-    n = max(1, summary.rendered)
-    summary.stage_seconds_per_scene = {k: v / n for k, v in sorted(stage.items())}
-    summary.seconds_per_scene = stage.get("total", 0.0) / n
-    summary.label_passes_per_scene = passes_total / n
-    summary.wall_seconds = time.perf_counter() - t_start
-    records.atomic_write_json(out / summary_name, asdict(summary))
-    return summary
+    wall = time.perf_counter() - t_start
+    summaries = {split: tally.finish(wall) for split, tally in tallies.items()}
+    for split, summary in summaries.items():
+        records.atomic_write_json(out / _summary_name(split, shard), asdict(summary))
+    return summaries
 
 
-__all__ = ["Summary", "WorkerDied", "check_split", "clean_stale_tmp", "prepare_out", "run",
-           "write_header"]  # fmt: skip
+def _summary_name(split: str, shard: tuple[int, int]) -> str:
+    """The file name of a split's (shard's) summary in the dataset folder."""
+    return f"synth_summary_{split}_shard{shard[0]}of{shard[1]}.json"
+
+
+__all__ = ["Summary", "WorkerDied", "check_split", "check_split_configs", "clean_stale_tmp",
+           "prepare_out", "run", "run_splits", "write_header"]  # fmt: skip

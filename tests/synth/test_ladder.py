@@ -81,21 +81,20 @@ def test_ladder_levels_validated():
 #: One ladder: its 4 images and the 2 single-level scenes of its seed (levels 0 and 2, both
 #: met at the first layout at seed 5) carry every check below; 3 of each took 2x the CPU.
 SCENES = 1
-
-
-def _synth(out: Path, level: str, split: str) -> None:
-    cmd = [sys.executable, "-m", "c2f", "synth", "--config", str(TINY), "--out", str(out),
-           "--scenes", str(SCENES), "--seed", "5", "--workers", "1", "--quiet",
-           "--occlusion-level", level, "--split", split]  # fmt: skip
-    subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=600)
+#: the splits of the one `c2f synth` call (--split l{level}): the ladder first, as before
+LADDER = "lladder"
 
 
 @pytest.fixture(scope="module")
 def ladders(tmp_path_factory):
+    """The ladder and the two single-level splits of the same seed, rendered by one call
+    (one Blender worker start instead of three: tests/synth/test_synth_splits.py shows the
+    files are those of one call per level)."""
     out = tmp_path_factory.mktemp("ladder") / "ds"
-    _synth(out, "ladder", "ladder")
-    for lvl in ("0", "2"):
-        _synth(out, lvl, f"l{lvl}")
+    cmd = [sys.executable, "-m", "c2f", "synth", "--config", str(TINY), "--out", str(out),
+           "--scenes", str(SCENES), "--seed", "5", "--workers", "1", "--quiet",
+           "--occlusion-level", "ladder,0,2", "--split", "l{level}"]  # fmt: skip
+    subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=600)
     return out
 
 
@@ -113,7 +112,7 @@ def _mask(scene: Path, im: int, gt: int, visible=False) -> np.ndarray:
 
 @pytest.mark.bpy
 def test_ladder_images_keep_targets_and_meet_each_level(ladders):
-    scenes = _scenes(ladders, "ladder")
+    scenes = _scenes(ladders, LADDER)
     assert scenes, "no ladder kept"
     for scene in scenes:
         gt = json.loads((scene / "scene_gt.json").read_text())
@@ -133,7 +132,7 @@ def test_ladder_images_keep_targets_and_meet_each_level(ladders):
 
 @pytest.mark.bpy
 def test_ladder_pixels_change_only_near_the_occluders(ladders):
-    for scene in _scenes(ladders, "ladder"):
+    for scene in _scenes(ladders, LADDER):
         gt = json.loads((scene / "scene_gt.json").read_text())
         base = cv2.imread(str(records.rgb_path(scene, 0))).astype(int)
         for im in (1, 2, 3):
@@ -161,7 +160,7 @@ def _source(gt: dict, c2f: dict) -> dict:
 @pytest.mark.bpy
 def test_ladder_image_is_the_single_level_scene_of_the_same_seed(ladders):
     compared = 0
-    for scene in _scenes(ladders, "ladder"):
+    for scene in _scenes(ladders, LADDER):
         attempt = _c2f(scene)["0"][0]["attempt"]
         for lvl in (0, 2):
             single = ladders / f"l{lvl}" / scene.name
