@@ -94,7 +94,7 @@ def target_stages(
 
 def analyse(trace_path: str | Path, gt_root: str | Path) -> dict:
     """{"overall": summary, "per_level": {level: summary}} over the labelled targets of the
-    traced images; summary = {"n", each stage's fraction, "lost": {LOST: count}}."""
+    traced images (`summary`)."""
     traces = read_trace(trace_path)
     info = records.read_dataset_info(gt_root)
     kps = {c: add_keypoints(ci.cuboid_lower, ci.cuboid_upper) for c, ci in info.categories.items()}
@@ -115,21 +115,34 @@ def analyse(trace_path: str | Path, gt_root: str | Path) -> dict:
                     if o.c2f is not None and o.c2f.level is not None:
                         rows[str(o.c2f.level)].append(st)
 
-    def summary(sts: list[dict]) -> dict:
-        s = {"n": len(sts)}
-        s.update({k: float(np.mean([st[k] for st in sts])) if sts else None for k in STAGES})
-        lost = Counter(st["lost"] for st in sts)
-        s["lost"] = {k: lost.get(k, 0) for k in LOST}
-        return s
-
     levels = sorted((k for k in rows if k != "all"), key=int)
     return {"overall": summary(rows["all"]), "per_level": {k: summary(rows[k]) for k in levels}}
+
+
+def summary(stages: list[dict]) -> dict:
+    """A group's figures from its targets' target_stages: "n", each stage's fraction, "lost"
+    {LOST: count} and "refinement": of the targets with no right proposal, how many a
+    refined hypothesis got right ("fixed" of "not_proposed"), and of those with one, how many
+    still had a right hypothesis after refinement ("still_right" of "proposed")."""
+    s: dict = {"n": len(stages)}
+    s.update({k: float(np.mean([st[k] for st in stages])) if stages else None for k in STAGES})
+    lost = Counter(st["lost"] for st in stages)
+    s["lost"] = {k: lost.get(k, 0) for k in LOST}
+    proposed = [st for st in stages if st["proposed"]]
+    missed = [st for st in stages if not st["proposed"]]
+    s["refinement"] = {
+        "fixed": sum(st["refined"] for st in missed), "not_proposed": len(missed),
+        "still_right": sum(st["refined"] for st in proposed), "proposed": len(proposed),
+    }  # fmt: skip
+    return s
 
 
 def markdown_table(result: dict) -> str:
     """The analysis as a Markdown table: a row per group, the stages' fractions and the counts
     of targets by the stage where they were lost."""
-    head = ["n", *STAGES, *(f"lost: {k}" if k != "ok" else "right at the end" for k in LOST)]
+    lost = (f"lost: {k}" if k != "ok" else "right at the end" for k in LOST)
+    fixes = ("refinement fixed (of no right proposal)", "still right (of a right proposal)")
+    head = ["n", *STAGES, *lost, *fixes]
     lines = ["| group | " + " | ".join(head) + " |", "| --- " * (len(head) + 1) + "|"]
     groups = [("overall", result["overall"])] + [
         (f"L{k}", v) for k, v in result["per_level"].items()
@@ -137,5 +150,7 @@ def markdown_table(result: dict) -> str:
     for name, s in groups:
         cells = [str(s["n"])] + ["-" if s[k] is None else f"{s[k]:.3f}" for k in STAGES]
         cells += [str(s["lost"][k]) for k in LOST]
+        r = s["refinement"]
+        cells += [f"{r['fixed']} / {r['not_proposed']}", f"{r['still_right']} / {r['proposed']}"]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

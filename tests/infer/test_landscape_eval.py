@@ -183,6 +183,29 @@ def test_trace_stages_of_a_target_lost_to_a_wrong_duplicate():
     assert target_stages(events[:4], gt, "car", kp, "none")["proposed"] is False
 
 
+def test_trace_summary_counts_what_refinement_fixed_and_kept():
+    """Four targets: wrong proposal fixed by refinement; wrong and not fixed; right and still
+    right; right and lost in refinement. Known counts and the table's cells."""
+    from infer.trace import markdown_table, summary
+
+    def st(p, r, lost):
+        return {"proposed": p, "refined": r, "kept": r, "final": lost == "ok", "lost": lost}
+
+    stages = [st(False, True, "ok"), st(False, False, "coarse"), st(True, True, "ok"),
+              st(True, False, "coarse")]  # fmt: skip
+    s = summary(stages)
+    assert s["n"] == 4 and s["proposed"] == 0.5 and s["refined"] == 0.5
+    assert s["refinement"] == {"fixed": 1, "not_proposed": 2, "still_right": 1, "proposed": 2}
+    assert s["lost"] == {"coarse": 2, "duplicate": 0, "round2": 0, "ok": 2}
+    table = markdown_table({"overall": s, "per_level": {"1": summary(stages[:1])}})
+    assert (
+        "| overall | 4 | 0.500 | 0.500 | 0.500 | 0.500 | 2 | 0 | 0 | 2 | 1 / 2 | 1 / 2 |" in table
+    )
+    assert "| L1 | 1 | 0.000 | 1.000 | 1.000 | 1.000 | 0 | 0 | 0 | 1 | 1 / 1 | 0 / 0 |" in table
+    assert summary([])["refinement"] == {"fixed": 0, "not_proposed": 0, "still_right": 0,
+                                         "proposed": 0}  # fmt: skip
+
+
 def _write_raw_predictions(path, R, t=(0.0, 0.0, 10000.0), n_images=2):
     """A predictions file written as JSON text (NaN allowed): image 1 holds R, t."""
     images = []
