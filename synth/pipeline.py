@@ -253,6 +253,33 @@ def _use_tmpdir(path: Path) -> None:
     tempfile.tempdir = str(path)
 
 
+def _in_compiled_bpy(entry: str) -> bool:
+    """Whether sys.path `entry` lies inside the folder of the compiled bpy module (a folder
+    named bpy holding bpy's extension module, __init__.so or .pyd)."""
+    for parent in Path(entry).parents:
+        if parent.name == "bpy" and any(
+            f.suffix in (".so", ".pyd") for f in parent.glob("__init__*")
+        ):
+            return True
+    return False
+
+
+def drop_blender_script_paths(path: list[str] | None = None) -> list[str]:
+    """Take Blender's script folders off `path` (sys.path, in place); returns those removed.
+
+    A process that has imported bpy has them on sys.path (bpy/<version>/scripts/startup,
+    modules, addons_core, ...: inside the bpy module's own folder); a worker that the
+    multiprocessing `spawn` start method makes from it gets the parent's sys.path, where
+    scripts/modules/bpy, a pure-Python package of that name, shadows the compiled bpy module:
+    its `import bpy` then failed with "No module named '_bpy'" (a parent that imported bpy
+    in-process, such as a pytest run of the Bullet tests, lost every Blender worker). bpy puts
+    them back when it is imported. Other entries stay, in their order."""
+    path = sys.path if path is None else path
+    removed = [p for p in path if _in_compiled_bpy(p)]
+    path[:] = [p for p in path if p not in removed]
+    return removed
+
+
 def _init_worker(
     cfgs: dict[str, SynthConfig],
     base_seed: int,
@@ -272,6 +299,7 @@ def _init_worker(
     if tmp_root is not None:
         _use_tmpdir(Path(tmp_root) / str(os.getpid()))
     silence_stdout()
+    drop_blender_script_paths()  # before bpy's import: a parent's may shadow it (see there)
     from posecore.textures import TextureSource
     from synth.assets import bundled_hdris
     from synth.blender import passes  # (imports bpy: worker processes only)
@@ -756,4 +784,5 @@ def _summary_name(split: str, shard: tuple[int, int]) -> str:
 
 
 __all__ = ["Summary", "WorkerDied", "check_split", "check_split_configs", "clean_stale_tmp",
-           "prepare_out", "run", "run_splits", "write_header"]  # fmt: skip
+           "drop_blender_script_paths", "prepare_out", "run", "run_splits",
+           "write_header"]  # fmt: skip

@@ -150,8 +150,11 @@ def _no_bpy_scripts_on_sys_path():
     (bpy/5.0/scripts/modules/bpy) that shadows the bpy module in a process that the
     multiprocessing `spawn` start method makes afterwards (it gets the parent's sys.path), and
     there `import bpy` failed with "No module named '_bpy'": every later in-process
-    synth.pipeline.run of that pytest process (or xdist worker) lost its Blender worker. The
-    bpy already imported here keeps working."""
+    synth.pipeline.run of that pytest process (or xdist worker) lost its Blender worker.
+    synth.pipeline's workers now take them off themselves before importing bpy
+    (drop_blender_script_paths, tests/synth/test_worker_sys_path.py); this keeps pytest's own
+    process as it was for the tests after, whatever else they spawn. The bpy already imported
+    here keeps working."""
     before = set(sys.path)
     yield
     sys.path[:] = [p for p in sys.path if p in before or "bpy" not in Path(p).parts]
