@@ -21,6 +21,9 @@ and OUT/metrics.md.
     python bench/occlusion.py --checkpoint RUN/checkpoints/last.pt --out OUT --seed 500
         [--ladders 40] [--preset configs/synth/demo_test.yaml] [--resolution 320x240]
         [--samples 8] [--workers 2] [--infer-config configs/infer/fast.yaml]
+    python bench/occlusion.py --checkpoint S0.pt S1.pt S2.pt --out OUT --seed 930
+        # several models (training seeds of one recipe) on the same ladders: one line with
+        # each model's figures under "runs" and their mean, min and max under "over_models"
     python bench/occlusion.py --smoke    # CI: a 2-step toy model on 2 tiny ladders
     python bench/occlusion.py --smoke --checkpoint C   # the same with the model C
 """
@@ -79,11 +82,13 @@ def figures(metrics: dict, predictions: dict) -> dict:
     }
 
 
-def score(data: Path, out: Path, args) -> dict:
-    """`c2f infer` + `c2f eval` on the ladders; the figures and the inference time."""
+def score(data: Path, out: Path, checkpoint: str, args) -> dict:
+    """`c2f infer` + `c2f eval` of `checkpoint` on the ladders (files in `out`); the figures
+    and the inference time."""
+    out.mkdir(parents=True, exist_ok=True)
     pred, metrics = out / "predictions.json", out / "metrics.json"
     t0 = time.perf_counter()
-    run_c2f("infer", "--checkpoint", args.checkpoint, "--input", str(data), "--out", str(pred),
+    run_c2f("infer", "--checkpoint", checkpoint, "--input", str(data), "--out", str(pred),
             "--config", str(args.infer_config), "--quiet")  # fmt: skip
     seconds = time.perf_counter() - t0
     run_c2f("eval", "--pred", str(pred), "--gt", str(data), "--out", str(metrics))
@@ -92,9 +97,35 @@ def score(data: Path, out: Path, args) -> dict:
     return result
 
 
+def over_models(runs: list[dict]) -> dict:
+    """Mean, min and max over models (e.g. training seeds) of each per-level accuracy at pi/6,
+    each ratio to L0, mAP and estimates per target: {"acc_pi6": {level: {"mean", "min",
+    "max", "n_models"}}, "ratio": {...}, "map": {...}, "estimates_per_target": {...}}.
+    Models without a figure (None) are left out of its statistics."""
+
+    def stats(values: list) -> dict:
+        v = [x for x in values if x is not None]
+        if not v:
+            return {"mean": None, "min": None, "max": None, "n_models": 0}
+        return {"mean": sum(v) / len(v), "min": min(v), "max": max(v), "n_models": len(v)}
+
+    levels = sorted({lv for r in runs for lv in r["levels"]}, key=int)
+    ratios = sorted({lv for r in runs for lv in r["ratios"]}, key=int)
+    return {
+        "acc_pi6": {lv: stats([r["levels"].get(lv, {}).get("acc_pi6") for r in runs])
+                    for lv in levels},
+        "ratio": {lv: stats([r["ratios"].get(lv, {}).get("acc_pi6") for r in runs])
+                  for lv in ratios},
+        "map": stats([r["map"] for r in runs]),
+        "estimates_per_target": stats([r["estimates_per_target"] for r in runs]),
+    }  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--checkpoint", help="the model (required unless --smoke)")
+    ap.add_argument(
+        "--checkpoint", nargs="+", help="the model, or several on the same ladders (or --smoke)"
+    )
     ap.add_argument("--out", help="folder for the rendered ladders and the results")
     ap.add_argument("--smoke", action="store_true", help="tiny plumbing run for CI")
     ap.add_argument("--ladders", type=int, default=40, help="ladders (scenes) to render")
@@ -110,12 +141,13 @@ def main(argv: list[str] | None = None) -> int:
         tmp = Path(tempfile.mkdtemp(prefix="c2f-occlusion-smoke-"))
         args.out = args.out or str(tmp / "out")
         # a given --checkpoint is scored instead of the 2-step toy model (the tests share one)
-        args.checkpoint = args.checkpoint or smoke_checkpoint(tmp)
+        args.checkpoint = args.checkpoint or [smoke_checkpoint(tmp)]
         args.ladders, args.resolution, args.samples, args.workers = 2, "96x72", 1, 1
-    problem = check_checkpoint_and_out(args.checkpoint, args.out)
-    if problem:
-        print(problem, file=sys.stderr)
-        return 2
+    for checkpoint in args.checkpoint or [None]:
+        problem = check_checkpoint_and_out(checkpoint, args.out)
+        if problem:
+            print(problem, file=sys.stderr)
+            return 2
     if args.ladders < 1:
         print(f"--ladders: expected an integer >= 1, got {args.ladders}", file=sys.stderr)
         return 2
@@ -126,16 +158,19 @@ def main(argv: list[str] | None = None) -> int:
     data = render(out, args)
     render_seconds = time.perf_counter() - t0
     print("[occlusion] infer + eval", file=sys.stderr)
-    line = {
-        "bench": "occlusion",
-        "checkpoint": args.checkpoint,
-        "preset": Path(args.preset).name,
-        "seed": args.seed,
-        "ladders": args.ladders,
-        **score(data, out, args),
-        "render_seconds": render_seconds,
-        "seconds": time.perf_counter() - t0,
-    }
+    head = {"bench": "occlusion", "preset": Path(args.preset).name, "seed": args.seed,
+            "ladders": args.ladders}  # fmt: skip
+    if len(args.checkpoint) == 1:
+        line = {**head, "checkpoint": args.checkpoint[0],
+                **score(data, out, args.checkpoint[0], args)}  # fmt: skip
+    else:
+        runs = [
+            {"checkpoint": c, **score(data, out / f"model{i}", c, args)}
+            for i, c in enumerate(args.checkpoint)
+        ]
+        line = {**head, "checkpoints": args.checkpoint, "runs": runs,
+                "over_models": over_models(runs)}  # fmt: skip
+    line.update(render_seconds=render_seconds, seconds=time.perf_counter() - t0)
     (out / "occlusion.json").write_text(json.dumps(line, indent=1))
     print(json.dumps(line))
     if tmp is not None:

@@ -296,3 +296,27 @@ def test_train_quality_bench_smoke():
     from_probe = int(out["budget_minutes"] * 60 / out["seconds_per_step"])
     assert out["steps"] == max(24, from_probe)
     assert 0 <= out["val_acc"] <= out["val_acc_near"] <= 1
+
+
+def test_occlusion_over_models_known_values():
+    """bench/occlusion.py's statistics over several models: mean, min, max per level and
+    ratio, a model without a figure left out."""
+    sys.path.insert(0, str(ROOT / "bench"))
+    from occlusion import over_models
+
+    def run(l0, l1, ratio1, m, e):
+        levels = {"0": {"acc_pi6": l0}, "1": {"acc_pi6": l1}}
+        return {"levels": levels, "ratios": {"1": {"acc_pi6": ratio1}}, "map": m,
+                "estimates_per_target": e}  # fmt: skip
+
+    out = over_models([run(1.0, 0.5, 0.5, 0.6, 1.0), run(0.8, 0.7, 0.875, 0.4, 1.2),
+                       run(0.9, 0.6, None, 0.5, 1.1)])  # fmt: skip
+    assert out["acc_pi6"]["0"] == pytest.approx(
+        {"mean": 0.9, "min": 0.8, "max": 1.0, "n_models": 3}
+    )
+    assert out["acc_pi6"]["1"] == pytest.approx(
+        {"mean": 0.6, "min": 0.5, "max": 0.7, "n_models": 3}
+    )
+    assert out["ratio"]["1"] == pytest.approx({"mean": 0.6875, "min": 0.5, "max": 0.875,
+                                               "n_models": 2})  # fmt: skip
+    assert out["map"]["mean"] == pytest.approx(0.5) and out["estimates_per_target"]["max"] == 1.2
