@@ -4,8 +4,9 @@ shape of the paper's Table 1 (issue #28 item 6).
 Stages (each reused when a re-run with the same arguments finds it done):
 
 1. the training scenes (`c2f synth --config configs/synth/categories.yaml --categories LIST
-   --occlusion-level mixed`, `--train-scenes` per category, one target per scene; the
-   preset's comments say why), unless `--checkpoint` is given;
+   --occlusion-level mixed`): `--train-scenes` x the number of categories scenes, one target
+   per scene (the preset's comments say why) of a category drawn at random, so about
+   `--train-scenes` per category; unless `--checkpoint` is given;
 2. one model of every category (`c2f train`, `--train-config`, default configs/train/cpu.yaml:
    one shared backbone, one neural mesh per category, each batch split evenly over the
    categories, train/), for `--minutes` (default 90): as bench/train_quality.py, a
