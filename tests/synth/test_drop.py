@@ -14,8 +14,6 @@ scene_gt.json.
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -201,16 +199,19 @@ def _render(out: Path) -> None:
     text = TINY.read_text().replace("layout: stress", "layout: drop")
     text = text.replace("resolution: [160, 120]", "resolution: [96, 72]")
     cfg.write_text(text + "views_per_scene: 2\ndistractors: [1, 1]\n")
-    cmd = [sys.executable, "-m", "c2f", "synth", "--config", str(cfg), "--out", str(out),
-           "--scenes", "1", "--seed", "4", "--workers", "1", "--quiet",
-           "--occlusion-level", "1", "--split", "train"]  # fmt: skip
-    subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=600)
+    from synth.pipeline import run
+
+    # `c2f synth --occlusion-level 1` in this process: the drops run in its Blender worker, a
+    # fresh process each time (and bpy's script folders, which the in-process Bullet tests
+    # above put on sys.path, stay out of it: synth.pipeline.drop_blender_script_paths)
+    level1 = load_config(cfg, {"occlusion.level": "1"})
+    run(level1, out, scenes=1, base_seed=4, workers=1, split="train", progress=False)
 
 
 @pytest.fixture(scope="module")
 def dropped(tmp_path_factory):
     runs = []
-    for k in range(2):  # the same seed twice, in separate processes
+    for k in range(2):  # the same seed twice, in separate Blender processes
         out = tmp_path_factory.mktemp(f"drop{k}") / "ds"
         _render(out)
         runs.append(out)

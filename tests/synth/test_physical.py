@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -83,21 +81,23 @@ def test_colliding_pairs_known_values():
 
 @pytest.fixture(scope="module")
 def physical(tmp_path_factory):
+    from synth.config import load_config
+    from synth.pipeline import run
+
     out = tmp_path_factory.mktemp("physical") / "ds"
+    # the tiny preset pins the stress layout; this test is about the physical one
+    # ... with distractors and cars hiding cars, which must obey the same rules
+    cfg = out.parent / "tiny_physical.yaml"
+    text = TINY.read_text().replace("layout: stress", "layout: physical")
+    text = text.replace("occlusion:\n", "occlusion:\n  same_category_share: 0.5\n")
+    cfg.write_text(text + "distractors: [1, 2]\n")
     # One ladder (4 images), not three: a physical ladder tries up to 8 layouts (41 s of one
-    # worker per kept ladder at seed 11, 2026-12-22), and its first is kept at this seed.
+    # worker per kept ladder at seed 11, 2026-12-22). Rendered in this process (its workers
+    # are processes of their own) by one worker each: the parent's and a second worker's
+    # starts cost more CPU than they save here (the files do not depend on the workers).
     for level, split, scenes in (("2", "l2", 3), ("ladder", "ladder", 1)):
-        cmd = [sys.executable, "-m", "c2f", "synth", "--config", str(TINY), "--out", str(out),
-               "--scenes", str(scenes), "--seed", "11", "--workers", "2", "--quiet",
-               "--occlusion-level", level, "--split", split]  # fmt: skip
-        # the tiny preset pins the stress layout; this test is about the physical one
-        # ... with distractors and cars hiding cars, which must obey the same rules
-        cfg = out.parent / "tiny_physical.yaml"
-        text = TINY.read_text().replace("layout: stress", "layout: physical")
-        text = text.replace("occlusion:\n", "occlusion:\n  same_category_share: 0.5\n")
-        cfg.write_text(text + "distractors: [1, 2]\n")
-        cmd[cmd.index(str(TINY))] = str(cfg)
-        subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=900)
+        split_cfg = load_config(cfg, {"occlusion.level": level})
+        run(split_cfg, out, scenes=scenes, base_seed=11, workers=1, split=split, progress=False)
     return out
 
 
