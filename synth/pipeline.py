@@ -7,7 +7,10 @@ fresh layout from `synth.sampler`) until one meets the requested occlusion level
 ladder) is one scene of several images, kept only when every image meets its level, retried
 and dropped as a whole. A finished scene is a complete folder
 (written by posecore.records.scene_transaction), so re-running the same command skips it and
-redoes only unfinished ones; `--shard I/N` renders scenes with i % N == I.
+redoes only unfinished ones; `--shard I/N` renders scenes with i % N == I. One run may fill
+several splits whose configs differ in their occlusion settings only (run_splits: `c2f synth
+--occlusion-level 0,1,2,3 --split test_L{level}`) with one pool of workers, whose start costs
+more than a tiny scene; its files are those of one run per split, in the same order.
 
 Interruption: workers die with the parent however it ends (die_with_parent: SIGKILL too); an
 exception or signal in the parent kills them at once. A kill leaves hidden half-written scene
