@@ -37,7 +37,6 @@ from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from posecore.checks import as_array
 from posecore.conventions import HALF_TURN_Z
@@ -117,6 +116,10 @@ def rotation_error(R_pred, R_gt, symmetry: str = "none") -> np.ndarray:
             z = Rn[:, :, 2]
             out[ok] = np.arctan2(np.linalg.norm(z[:, :2], axis=1), z[:, 2])
         else:
+            # Imported here, not at the top: posecore.records imports this module for
+            # SYMMETRIES, and scipy.spatial costs every `c2f` and Blender worker start 0.2 s.
+            from scipy.spatial.transform import Rotation
+
             angles = [Rotation.from_matrix(Rn @ S).magnitude() for S in _GROUPS[symmetry]]
             out[ok] = np.minimum(np.min(angles, axis=0), math.pi)
     return out.reshape(batch)

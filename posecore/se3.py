@@ -8,9 +8,18 @@ matrices; axis-angle vectors are (3,) with the angle in radians as their norm; q
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from posecore.checks import as_array, check_rotation
+
+
+def _rotation():
+    """scipy's Rotation class, imported on first use rather than with this module: posecore.pascal3d
+    imports this module, so every `c2f` process and Blender worker (through posecore.records and
+    synth.config) would pay scipy.spatial's 0.2 s start, most of them without converting a
+    rotation."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation
 
 
 def make_transform(R, t) -> np.ndarray:
@@ -84,13 +93,13 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
 def axis_angle_to_matrix(axis_angle) -> np.ndarray:
     """(*, 3) axis-angle (radians) -> (*, 3, 3) rotation matrices."""
     aa = as_array(axis_angle, "axis_angle", ("...", 3))
-    return Rotation.from_rotvec(aa.reshape(-1, 3)).as_matrix().reshape(aa.shape[:-1] + (3, 3))
+    return _rotation().from_rotvec(aa.reshape(-1, 3)).as_matrix().reshape(aa.shape[:-1] + (3, 3))
 
 
 def matrix_to_axis_angle(R) -> np.ndarray:
     """(*, 3, 3) rotation matrices -> (*, 3) axis-angle with angle in [0, pi]."""
     R = check_rotation(R, "R")
-    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(R.shape[:-2] + (3,))
+    return _rotation().from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(R.shape[:-2] + (3,))
 
 
 def quaternion_to_matrix(quat_wxyz) -> np.ndarray:
@@ -100,13 +109,13 @@ def quaternion_to_matrix(quat_wxyz) -> np.ndarray:
     if np.any(norms < 1e-12):
         raise ValueError("quat_wxyz: expected non-zero quaternions, got a zero quaternion")
     xyzw = np.roll(q.reshape(-1, 4), -1, axis=-1)
-    return Rotation.from_quat(xyzw).as_matrix().reshape(q.shape[:-1] + (3, 3))
+    return _rotation().from_quat(xyzw).as_matrix().reshape(q.shape[:-1] + (3, 3))
 
 
 def matrix_to_quaternion(R) -> np.ndarray:
     """(*, 3, 3) rotation matrices -> (*, 4) unit quaternions (w, x, y, z) with w >= 0."""
     R = check_rotation(R, "R")
-    xyzw = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat(canonical=True)
+    xyzw = _rotation().from_matrix(R.reshape(-1, 3, 3)).as_quat(canonical=True)
     return np.roll(xyzw, 1, axis=-1).reshape(R.shape[:-2] + (4,))
 
 
@@ -114,12 +123,12 @@ def rotation_about(axis: str, angle: float) -> np.ndarray:
     """Rotation (3, 3) by `angle` radians about the coordinate axis 'x', 'y' or 'z'."""
     if axis not in ("x", "y", "z"):
         raise ValueError(f"axis: expected 'x', 'y' or 'z', got {axis!r}")
-    return Rotation.from_euler(axis, float(angle)).as_matrix()
+    return _rotation().from_euler(axis, float(angle)).as_matrix()
 
 
 def random_rotation(rng: np.random.Generator, n: int | None = None) -> np.ndarray:
     """Uniformly distributed rotations: (3, 3), or (n, 3, 3) when n is given."""
-    R = Rotation.random(1 if n is None else n, random_state=rng).as_matrix()
+    R = _rotation().random(1 if n is None else n, random_state=rng).as_matrix()
     return R[0] if n is None else R
 
 
@@ -143,7 +152,7 @@ def rotation_between(a, b) -> np.ndarray:
         perp = np.cross(a, [1.0, 0.0, 0.0])
         if np.linalg.norm(perp) < 1e-6:
             perp = np.cross(a, [0.0, 1.0, 0.0])
-        return Rotation.from_rotvec(np.pi * perp / np.linalg.norm(perp)).as_matrix()
+        return _rotation().from_rotvec(np.pi * perp / np.linalg.norm(perp)).as_matrix()
     # Rodrigues with sin and cos taken directly from the vectors (exact, no arccos round off).
     k = axis / s
     Kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])

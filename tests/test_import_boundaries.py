@@ -50,6 +50,26 @@ def test_posecore_top_level_imports_no_torch():
     assert out.stdout.strip() == "False"
 
 
+def test_posecore_records_imports_no_scipy_or_trimesh():
+    """`import posecore.records` (every `c2f` process and Blender worker) leaves scipy, trimesh
+    and networkx unimported (about 0.45 s of CPU at each start, issue #26): the modules that need
+    them (posecore.se3, posecore.metrics, posecore.records.models) import them in the functions
+    that use them. A function using them still works in the same process afterwards."""
+    code = (
+        "import sys, posecore.records\n"
+        "print(sorted(m for m in ('scipy', 'trimesh', 'networkx') if m in sys.modules))\n"
+        "import numpy as np\n"
+        "from posecore.records import model_info_from_vertices\n"
+        "print(model_info_from_vertices(np.eye(3))['diameter'])\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.split()
+    assert lines[0] == "[]", f"import posecore.records also imported {out.stdout.splitlines()[0]}"
+    # The three unit points (metres, BOP millimetres in the record) are sqrt(2) m apart.
+    assert abs(float(lines[1]) - 2**0.5 * 1000.0) < 1e-6
+
+
 ALLOWED = {
     "posecore": set(),
     "datasets": {"posecore"},

@@ -9,8 +9,6 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-import trimesh
-from scipy.spatial.distance import pdist
 
 from posecore.conventions import METRES_PER_BOP_UNIT
 from posecore.records.dataset_info import ModelInfo, read_dataset_info, write_dataset_info
@@ -37,6 +35,11 @@ def write_models_info(root: str | os.PathLike, models: dict[int, dict[str, float
 
 def model_info_from_vertices(vertices: np.ndarray) -> dict[str, float]:
     """BOP models_info entry (millimetres) of a model's vertices (N, 3) in metres."""
+    # trimesh and scipy are imported here, not at the top: `import posecore.records` (every
+    # `c2f` process and Blender worker) would pay 0.3 s for them, and only model writing needs them.
+    import trimesh
+    from scipy.spatial.distance import pdist
+
     v = np.asarray(vertices, float) / METRES_PER_BOP_UNIT
     lo, hi = v.min(0), v.max(0)
     # The diameter (largest pairwise distance) is attained between convex-hull vertices.
@@ -53,6 +56,8 @@ def write_model(
     root: str | os.PathLike, obj_id: int, vertices: np.ndarray, faces: np.ndarray
 ) -> None:
     """Write a model PLY in BOP millimetres, atomically. vertices (N, 3) metres, faces (F, 3)."""
+    import trimesh  # here, not at the top: see model_info_from_vertices
+
     mesh = trimesh.Trimesh(np.asarray(vertices, float) / METRES_PER_BOP_UNIT, faces, process=False)
     data = mesh.export(file_type="ply")  # binary PLY: bytes
     assert isinstance(data, bytes)
