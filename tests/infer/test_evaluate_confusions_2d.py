@@ -125,3 +125,18 @@ def test_estimate_mostly_on_background_and_markdown_line(tmp_path):
     assert res["confusions"]["pairs"] == {"car->bus": 1} and res["confusions"]["matched"] == 2
     line = [x for x in markdown_table(res).splitlines() if x.startswith("Cross-category")][0]
     assert "or on B's pixels): 1 of 2 matched estimates (50.0%): car->bus 1." in line
+
+
+def test_image_size_from_the_rgb_file_without_masks(tmp_path):
+    """Without masks the painted owners cover the image of the rgb file: a 300-pixel-wide
+    image keeps the car estimate's columns 289..299 (11) and the bus's 298..299 (2): a share of
+    2 / 11, none; the same labels without an rgb file (641 wide by the principal point) give
+    45 / 63: car -> bus."""
+    objects = [("bus", _at(0, 0, 30), "target")]
+    pred = _predict(tmp_path / "p.json", [("car", 0.8, _at(0, 0, 15))])
+    wide = _write(tmp_path / "wide", objects)
+    assert evaluate(pred, wide)["confusions"]["pairs"] == {"car->bus": 1}
+    narrow = _write(tmp_path / "narrow", objects)
+    scene = records.scene_dir(narrow, "test", 0)
+    records.write_rgb(records.rgb_path(scene, 0), np.zeros((481, 300, 3), np.uint8))
+    assert evaluate(pred, narrow)["confusions"]["pairs"] == {}
