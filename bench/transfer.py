@@ -6,9 +6,9 @@ Sets (configs/synth/): `in_domain` = demo_test.yaml (the demo's held-out scenes)
 (single-colour bodies, no part colours), texture (textured bodies), backdrop (real photos
 behind the scene that no training preset uses), light (strength and colour temperature outside
 the training ranges), roll (in-plane camera roll); and `all`, every factor at once. Each set
-is rendered once per level with
-`c2f synth` (resumable: a re-run reuses finished scenes) and scored with `c2f infer` + `c2f
-eval`. Confirm a gain on a fresh `--seed` before claiming it.
+is rendered with one `c2f synth` call for all its levels (resumable: a re-run reuses finished
+scenes) and scored with `c2f infer` + `c2f eval`. Confirm a gain on a fresh `--seed` before
+claiming it.
 
 Prints one JSON line: per set and level acc @ pi/6, n and mAP, estimates per target, and
 `ood_over_id_L0` (the mean single-factor L0 accuracy over the in-domain L0 accuracy) and
@@ -52,15 +52,18 @@ SETS = {
 
 
 def render(name: str, out: Path, args) -> Path:
-    """The set's dataset, one split per level (test_L<level>), rendered or resumed."""
+    """The set's dataset, one split per level (test_L<level>), rendered or resumed.
+
+    One `c2f synth` call renders every level's split (`--occlusion-level 0,2 --split
+    test_L{level}`: the same files as one call per level, with one pool of Blender workers
+    started once per set instead of once per level and set)."""
     data = out / name
-    for level in args.levels:
-        preset = str(ROOT / "configs" / "synth" / SETS[name])
-        run_c2f("synth", "--config", preset, "--out", str(data),
-                "--scenes", str(args.scenes), "--seed", str(args.seed), "--split", f"test_L{level}",
-                "--occlusion-level", str(level), "--resolution", args.resolution,
-                "--samples", str(args.samples), "--workers", str(args.workers),
-                "--quiet")  # fmt: skip
+    preset = str(ROOT / "configs" / "synth" / SETS[name])
+    run_c2f("synth", "--config", preset, "--out", str(data),
+            "--scenes", str(args.scenes), "--seed", str(args.seed), "--split", "test_L{level}",
+            "--occlusion-level", ",".join(str(lv) for lv in args.levels),
+            "--resolution", args.resolution, "--samples", str(args.samples),
+            "--workers", str(args.workers), "--quiet")  # fmt: skip
     return data
 
 
@@ -159,6 +162,9 @@ def main(argv: list[str] | None = None) -> int:
         args.levels = [int(x) for x in args.levels.split(",")]
     except ValueError:
         print(f"--levels: expected comma-separated integers, got {args.levels!r}", file=sys.stderr)
+        return 2
+    if len(set(args.levels)) != len(args.levels):  # one c2f synth call takes distinct levels
+        print(f"--levels: expected distinct levels, got {args.levels}", file=sys.stderr)
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
