@@ -259,6 +259,12 @@ def build_index(cfg: DataConfig) -> TrainIndex:
                     stacklevel=2,
                 )
             src.scale[cat] = scale
+    # Held-out images may show a category of this source that trains only elsewhere (scale it
+    # onto that cuboid) or nowhere (nothing to validate: drop those objects).
+    for src in sources:
+        src.val = [r for r in src.val if r.category in cuboids]
+        for cat in sorted({r.category for r in src.val} - set(src.scale)):
+            src.scale[cat] = _scale_onto(cuboids[cat], src.info.categories[cat])
     # Sources with no object of any trained category get no samples.
     sources = [s for s in sources if s.train]
     for s in cfg.val_sources:
@@ -280,10 +286,15 @@ def _val_source(s: DataSource, cfg: DataConfig, cuboids: dict) -> SourceIndex:
             f"{splits or 'none'})"
         )
     for cat in sorted({r.category for r in src.val}):
-        ci = src.info.categories[cat]
-        ratio = np.subtract(*cuboids[cat][::-1]) / np.subtract(ci.cuboid_upper, ci.cuboid_lower)
-        src.scale[cat] = float(np.exp(np.log(ratio).mean()))
+        src.scale[cat] = _scale_onto(cuboids[cat], src.info.categories[cat])
     return src
+
+
+def _scale_onto(cuboid: tuple[list[float], list[float]], ci) -> float:
+    """The factor taking a dataset's translations of a category (its cuboid info `ci`) onto the
+    trained cuboid (lower, upper): the geometric mean of the extents' ratios."""
+    ratio = np.subtract(cuboid[1], cuboid[0]) / np.subtract(ci.cuboid_upper, ci.cuboid_lower)
+    return float(np.exp(np.log(ratio).mean()))
 
 
 # --------------------------------------------------------------------------- sampling

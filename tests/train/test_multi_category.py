@@ -203,3 +203,30 @@ def test_one_category_loss_is_unchanged_by_cross_category():
     a = batch_contrastive_loss(feats, vis, cat, bg, valid, memories, cross_category=True)
     b = batch_contrastive_loss(feats, vis, cat, bg, valid, memories)
     assert torch.equal(a.total, b.total) and a.n_vertices == b.n_vertices == 4
+
+
+def test_a_category_only_in_held_out_images_neither_crashes_nor_validates(tmp_path, monkeypatch):
+    """The hold-out takes every bus image and one car image: buses are not trained (no cuboid),
+    so their held-out objects are dropped from validation instead of failing for want of a
+    scale (a KeyError in train.data before); the held-out car validates."""
+    import train.index as index
+    from train.config import load_config
+
+    data = write_toy_dataset(tmp_path / "toy", n_images=8, seed=5, categories=("car", "bus"))
+    cfg = load_config(TINY_TRAIN)
+    cfg.data.sources = [index.DataSource(str(data))]
+    cfg.data.val_holdout = 0.0
+    every = index.build_index(cfg.data).sources[0].train
+    buses = {(Path(r.scene).name, r.im_id) for r in every if r.category == "bus"}
+    cars = [(Path(r.scene).name, r.im_id) for r in every if r.category == "car"]
+    assert buses and len(cars) > 1
+    held = buses | {cars[0]}  # every bus image and one car image
+    monkeypatch.setattr(
+        index, "_held_out", lambda scene, im_id, share: (Path(scene).name, im_id) in held
+    )
+    cfg.data.val_holdout = 0.5
+    built = index.build_index(cfg.data)
+    src = built.sources[0]
+    assert set(built.cuboids) == {"car"} and {r.category for r in src.train} == {"car"}
+    assert {(Path(r.scene).name, r.im_id) for r in src.val} == {cars[0]}
+    assert src.scale == {"car": 1.0}
