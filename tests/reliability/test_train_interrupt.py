@@ -110,9 +110,19 @@ def _kill_at_random(dataset: Path, run: Path, rng: random.Random, step_s: float)
         stderr=subprocess.PIPE,
     )
     deadline = time.monotonic() + 120
+    first = None  # (time, step) when the log first showed a step
     while wait_steps and _logged_steps(run) < wait_steps and proc.poll() is None:
         assert time.monotonic() < deadline, "the run logged no step within 120 s"
+        if first is None and _logged_steps(run):
+            first = (time.monotonic(), _logged_steps(run))
         time.sleep(0.01)
+    done = _logged_steps(run)
+    if wait_steps and first is not None and done > first[1]:
+        # The same share of a step, at this run's own pace when it is faster than the
+        # reference's: on a machine whose load fell since the reference ran, the reference's
+        # step time let runs finish before their kill.
+        own = (time.monotonic() - first[0]) / (done - first[1])
+        extra *= min(1.0, own / step_s)
     time.sleep(extra)
     proc.send_signal(signal.SIGKILL)
     _, err = proc.communicate()
