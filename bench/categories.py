@@ -88,35 +88,10 @@ def render_train(out: Path, args) -> Path:
 
 
 def train_model(args, data: Path, folder: Path) -> dict:
-    """The model of every category for the budget (bench/train_quality.py's rule: a probe's
-    seconds per step turn --minutes into steps; --steps N instead), or the finished run of a
-    previous call with the same steps; a run a kill interrupted is continued from its last
-    checkpoint (`c2f train --resume`). {steps, seconds (of this call's training), resumed,
-    seconds_per_step, val_acc, val_acc_near}."""
-    common = ["--config", args.train_config, "--data", str(data), "--no-progress",
-              "--log_every", "4"]  # fmt: skip
-    sps = None
-    if args.steps is not None:
-        steps = args.steps
-    else:
-        probe = folder / "probe"
-        if not (probe / "metrics.csv").is_file():
-            shutil.rmtree(probe, ignore_errors=True)  # a probe a kill interrupted
-            run_c2f("train", *common, "--out", str(probe),
-                    "--max-steps", str(train_quality.PROBE_STEPS), "--val_every", "0")  # fmt: skip
-        sps = train_quality.seconds_per_step(probe)
-        steps = max(train_quality.PROBE_STEPS, int(args.minutes * 60 / sps))
-    run, record = folder / "run", folder / "train.json"
-    if record.is_file() and json.loads(record.read_text()).get("steps") == steps:
-        return json.loads(record.read_text()) | train_quality.final_validation(run)
-    resume = (run / "checkpoints" / "last.pt").is_file()
-    t0 = time.perf_counter()
-    run_c2f("train", *common, "--out", str(run), "--max-steps", str(steps),
-            *(["--resume"] if resume else []))  # fmt: skip
-    done = {"steps": steps, "seconds": time.perf_counter() - t0, "resumed": resume,
-            "seconds_per_step": sps}  # fmt: skip
-    record.write_text(json.dumps(done))
-    return done | train_quality.final_validation(run)
+    """The model of every category for the budget, by bench/train_quality.py's `train` (a
+    probe's seconds per step turn --minutes into steps, --steps N instead; a finished run is
+    reused, an interrupted one resumed)."""
+    return train_quality.train(args, data, folder)
 
 
 def render_ladders(category: str, out: Path, args) -> Path:

@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -82,28 +83,35 @@ def train_data(args, out: Path) -> Path:
 
 
 def train(args, data: Path, folder: Path) -> dict:
-    """Probe the speed, then train for the budget; {steps, seconds, seconds_per_step, ...}."""
+    """Probe the speed, then train for the budget: a 24-step probe's seconds per step turn
+    args.minutes into steps (args.steps N instead); the finished run of a previous call with
+    the same steps is reused, and a run a kill interrupted is continued from its last
+    checkpoint (`c2f train --resume`). args: train_config, steps, minutes and optionally
+    train_arg (extra `c2f train` arguments). {steps, seconds (of this call's training),
+    resumed, seconds_per_step, val_acc, val_acc_near}."""
     common = ["--config", args.train_config, "--data", str(data), "--no-progress",
-              "--log_every", "4", *args.train_arg]  # fmt: skip
+              "--log_every", "4", *getattr(args, "train_arg", [])]  # fmt: skip
     sps = None
     if args.steps is not None:
         steps = args.steps
     else:
         probe = folder / "probe"
         if not (probe / "metrics.csv").is_file():
+            shutil.rmtree(probe, ignore_errors=True)  # a probe a kill interrupted
             run_c2f("train", *common, "--out", str(probe), "--max-steps", str(PROBE_STEPS),
-                 "--val_every", "0")  # fmt: skip
+                    "--val_every", "0")  # fmt: skip
         sps = seconds_per_step(probe)
         steps = max(PROBE_STEPS, int(args.minutes * 60 / sps))
-    run = folder / "run"
-    record = folder / "train.json"
+    run, record = folder / "run", folder / "train.json"
     if record.is_file() and json.loads(record.read_text()).get("steps") == steps:
-        done = json.loads(record.read_text())
-    else:
-        t0 = time.perf_counter()
-        run_c2f("train", *common, "--out", str(run), "--max-steps", str(steps))
-        done = {"steps": steps, "seconds": time.perf_counter() - t0, "seconds_per_step": sps}
-        record.write_text(json.dumps(done))
+        return json.loads(record.read_text()) | final_validation(run)
+    resume = (run / "checkpoints" / "last.pt").is_file()
+    t0 = time.perf_counter()
+    run_c2f("train", *common, "--out", str(run), "--max-steps", str(steps),
+            *(["--resume"] if resume else []))  # fmt: skip
+    done = {"steps": steps, "seconds": time.perf_counter() - t0, "resumed": resume,
+            "seconds_per_step": sps}  # fmt: skip
+    record.write_text(json.dumps(done))
     return done | final_validation(run)
 
 
