@@ -18,6 +18,7 @@ bus at 30 m), beyond the bus's gate (its 12.7 m diagonal), though it covers the 
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from posecore import metrics
@@ -96,29 +97,19 @@ def frame_labels(estimates, frame, info, kps: dict) -> list[tuple[str, list, lis
 
 
 def _hull(points: np.ndarray) -> np.ndarray:
-    """Convex hull (M, 2) of points (N, 2), counter-clockwise in (u, v) (Andrew's monotone
-    chain), collinear points dropped."""
-    pts = sorted(set(map(tuple, np.asarray(points, float))))
+    """Convex hull (M, 2) of points (N, 2), counter-clockwise in (u, v); empty (0, 2) when
+    it has no area (fewer than 3 points, or all on a line). OpenCV picks the hull's points
+    (cv2.convexHull on float32); their float64 coordinates are kept."""
+    pts = np.asarray(points, float).reshape(-1, 2)
     if len(pts) < 3:
-        return np.array(pts, float).reshape(-1, 2)
-
-    def half(seq):
-        out: list = []
-        for p in seq:
-            while (
-                len(out) >= 2
-                and (
-                    (out[-1][0] - out[-2][0]) * (p[1] - out[-2][1])
-                    - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0])
-                )
-                <= 0
-            ):
-                out.pop()
-            out.append(p)
-        return out
-
-    lower, upper = half(pts), half(reversed(pts))
-    return np.array(lower[:-1] + upper[:-1], float)
+        return np.zeros((0, 2))
+    idx = cv2.convexHull(pts.astype(np.float32), returnPoints=False)
+    hull = pts[np.asarray(idx).reshape(-1)]
+    u, v = hull[:, 0], hull[:, 1]
+    area2 = float(np.dot(u, np.roll(v, -1)) - np.dot(v, np.roll(u, -1)))  # 2 x signed area
+    if len(hull) < 3 or abs(area2) <= 1e-12 * max(1.0, float(np.abs(hull).max()) ** 2):
+        return np.zeros((0, 2))
+    return hull if area2 > 0 else hull[::-1]
 
 
 def cuboid_silhouette(cam_from_obj, K, keypoints, shape: tuple[int, int]) -> np.ndarray:
