@@ -259,6 +259,14 @@ class EstimateConfig:
         "many Adam steps at the initial learning rate; the better by the duplicate rule is kept "
         "(0: no check)",
     )
+    check_turns: tuple[float, ...] = _f(
+        (180.0,),
+        "the turns about the object's vertical axis (degrees, right-handed: + lowers the azimuth) "
+        "the flip check starts from, each refined for flip_steps steps; the best of the object "
+        "and its turns by the duplicate rule is kept. 180 is the front/back flip; [180, 45, "
+        "-45] also restarts refinement from the neighbouring azimuths of the grid, which "
+        "refinement does not reach from an occluded object's proposal (docs/results.md)",
+    )
     min_confidence: float = _f(
         0.0,
         "objects whose evidence per feature-map pixel is below this are dropped: before the "
@@ -304,6 +312,13 @@ class EstimateConfig:
         _require(n >= 1, "estimate.proposal_rounds", "an integer >= 1", n)
         n = self.flip_steps
         _require(n >= 0, "estimate.flip_steps", "an integer >= 0", n)
+        turns = self.check_turns
+        _require(
+            all(0 < abs(t) < 360 for t in turns) and len(set(turns)) == len(turns),
+            "estimate.check_turns",
+            "distinct degrees with 0 < |turn| < 360",
+            list(turns),
+        )
         p = self.min_probability
         _require(0 <= p <= 1, "estimate.min_probability", "a number in [0, 1]", p)
 

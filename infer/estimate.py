@@ -5,7 +5,8 @@ with multi-object reasoning (docs/method.md sections 5 and 6).
     -> round 1: all proposals refined together as one batch
     -> duplicates merged (their object masks overlap)
     -> flip check: each new object against its front/back flip (a half turn about its
-       vertical axis, refined from its refined location and distance); the better is kept
+       vertical axis, refined from its refined location and distance), and against any
+       other turns of `estimate.check_turns`; the best is kept
     -> pixel competition: each object's mask = pixels where its score beats clutter and 0;
        an overlap goes to the object with the higher sum over the overlap + 0.5 x the sum over
        the rest of its mask
@@ -239,46 +240,67 @@ def _merge_duplicates(
     return kept
 
 
-def _check_flips(
+def turn_about_z(degrees: float) -> np.ndarray:
+    """(3, 3) obj_from_obj rotation by `degrees` (right-handed) about the object's up (z)
+    axis: cam_from_obj[:3, :3] @ turn_about_z(a) is the pose whose PASCAL3D+ azimuth is a
+    degrees smaller; 180 gives HALF_TURN_Z exactly (the flip check's default stays bit for
+    bit)."""
+    if degrees % 360 == 180:
+        return np.array(HALF_TURN_Z)
+    a = math.radians(degrees)
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _check_turns(
     found: list[_Hypothesis],
     check: list[_Hypothesis],
     first_id: int,
     K: torch.Tensor,
     config: RefineConfig,
     steps: int,
+    turns: tuple[float, ...],
     rule: ConfidenceRule,
     trace: Trace | NullTrace = NULL_TRACE,
 ) -> list[_Hypothesis]:
-    """found with each hypothesis of `check` (a sublist) replaced by its front/back flip when
-    the flip, refined for `steps` steps at the initial learning rate, ranks higher (the
-    duplicate rule's ranking); the flips take ids first_id, first_id + 1, ...
+    """found with each hypothesis h of `check` (a sublist) replaced by the best of h and its
+    turns about its vertical axis (`turns`, degrees), each refined for `steps` steps at the
+    initial learning rate from h's refined location and distance, by the duplicate rule's
+    ranking; the turned hypotheses take ids first_id, first_id + 1, ... (h by h, turn by turn).
 
     Why: a car's cuboid is nearly symmetric front to back, so a hypothesis refined into the
-    wrong facing is a local minimum that refinement does not leave; its flip at the same
-    location and distance starts where the right answer is, which the coarse grid's second
-    proposal at the peak does not (its distance is the grid's, not the refined one).
+    wrong facing is a local minimum that refinement does not leave; its flip (180) at the
+    same location and distance starts where the right answer is, which the coarse grid's
+    second proposal at the peak does not (its distance is the grid's, not the refined one).
+    Under occlusion refinement also fails to turn a proposal one grid azimuth off (45
+    degrees) into the right pose; a turn of that size starts inside the right pose's basin.
     """
-    if not check:
+    if not check or not turns:
         return found
     pose0 = check[0].pose
-    half_turn = torch.tensor(HALF_TURN_Z, dtype=pose0.dtype, device=pose0.device)
-    flips = []
+    rotations = [torch.tensor(turn_about_z(t), dtype=pose0.dtype, device=pose0.device)
+                 for t in turns]  # fmt: skip
+    turned = []
     for i, h in enumerate(check):
-        pose = h.pose.detach().clone()
-        pose[:3, :3] = pose[:3, :3] @ half_turn
-        f = _Hypothesis(h.model, h.scores, pose, h.coarse_score, float("inf"),
-                        hid=first_id + i, round=h.round)  # fmt: skip
-        trace.note("proposed", f, coarse_score=round(h.coarse_score, 6), flip_of=h.hid)
-        flips.append(f)
-    _refine_batch(flips, K, config, steps, ())
-    trace.note_all("refined", flips, rule)
+        for j, (t, rot) in enumerate(zip(turns, rotations, strict=True)):
+            pose = h.pose.detach().clone()
+            pose[:3, :3] = pose[:3, :3] @ rot
+            f = _Hypothesis(h.model, h.scores, pose, h.coarse_score, float("inf"),
+                            hid=first_id + i * len(turns) + j, round=h.round)  # fmt: skip
+            trace.note("proposed", f, coarse_score=round(h.coarse_score, 6), flip_of=h.hid,
+                       turn_deg=t)  # fmt: skip
+            turned.append(f)
+    _refine_batch(turned, K, config, steps, ())
+    trace.note_all("refined", turned, rule)
     better = {}
-    for h, f in zip(check, flips, strict=True):
-        if _rank(f, rule) < _rank(h, rule):
-            better[id(h)] = f
-            trace.note("dropped", h, reason="duplicate", by=f.hid)
-        else:
-            trace.note("dropped", f, reason="duplicate", by=h.hid)
+    for i, h in enumerate(check):
+        candidates = turned[i * len(turns) : (i + 1) * len(turns)]
+        best = min([h, *candidates], key=lambda x: _rank(x, rule))  # the first of equals: h
+        for x in [h, *candidates]:
+            if x is not best:
+                trace.note("dropped", x, reason="duplicate", by=best.hid)
+        if best is not h:
+            better[id(h)] = best
     return [better.get(id(h), h) for h in found]
 
 
@@ -378,8 +400,9 @@ def estimate(
         grew = len(found) > before
         added = [h for h in found if h.round == round_index]
         if est.flip_steps and added:
-            found = _check_flips(found, added, n_made, Kt, fine, est.flip_steps, rule, trace)
-            n_made += len(added)
+            found = _check_turns(found, added, n_made, Kt, fine, est.flip_steps,
+                                 est.check_turns, rule, trace)  # fmt: skip
+            n_made += len(added) * len(est.check_turns)
             # a flip may now cover an object found earlier
             found = _merge_duplicates(found, est.duplicate_iou, rule, trace)
         if not grew:

@@ -9,7 +9,7 @@ import torch
 from infer import grid as grid_module
 from infer.coarse import GridScorer, peaks
 from infer.config import CoarseConfig, EstimateConfig, GridConfig, InferConfig, RefineConfig
-from infer.estimate import CategoryModel, Trace, compete, estimate
+from infer.estimate import CategoryModel, Trace, compete, estimate, turn_about_z
 from infer.grid import build_cache
 from posecore import metrics, pascal3d
 from posecore.conventions import HALF_TURN_Z
@@ -370,10 +370,11 @@ def test_a_trace_only_records(mesh, vfeat):
     assert {e["event"] for e in trace.events} >= {"proposed", "refined", "round2", "final"}
 
 
-def _flip_run(mesh, vfeat, start: np.ndarray, flip_steps: int):
+def _flip_run(mesh, vfeat, start: np.ndarray, flip_steps: int, turns=(180.0,)):
     """One object on the map at gt; the estimator started at `start` (a box proposal) with
-    the flip check on (flip_steps > 0) or off, every hypothesis kept whatever its support
-    (min_confidence -inf, so that a wrong one is seen); returns (gt, estimates, events)."""
+    the flip check on (flip_steps > 0) or off, checking the turns `turns` (degrees), every
+    hypothesis kept whatever its support (min_confidence -inf, so that a wrong one is seen);
+    returns (gt, estimates, events)."""
     from infer.coarse import Proposal
 
     rng = np.random.default_rng(11)
@@ -382,9 +383,9 @@ def _flip_run(mesh, vfeat, start: np.ndarray, flip_steps: int):
     model = CategoryModel("car", mesh, vfeat, clutter)
     pose = start(gt) if callable(start) else start
     init = {"car": [Proposal(pose, 1.0, 0, 0, (0.0, 0.0))]}
-    config = InferConfig(refine=RefineConfig(steps=40, milestones=(30,)),
-                         estimate=EstimateConfig(second_round_steps=1, flip_steps=flip_steps,
-                                                 min_confidence=-math.inf))  # fmt: skip
+    est = EstimateConfig(second_round_steps=1, flip_steps=flip_steps, check_turns=turns,
+                         min_confidence=-math.inf)  # fmt: skip
+    config = InferConfig(refine=RefineConfig(steps=40, milestones=(30,)), estimate=est)
     trace = Trace()
     found = estimate(fmap, K, [model], config, init, trace)
     return gt, found, trace.events
@@ -423,3 +424,43 @@ def test_the_flip_check_keeps_a_hypothesis_that_faces_the_right_way(mesh, vfeat)
     dropped = [(e["id"], e["reason"], e["by"]) for e in events if e["event"] == "dropped"]
     assert dropped == [(1, "duplicate", 0)]
     assert [e["id"] for e in events if e["event"] == "final"] == [0]
+
+
+def test_turn_about_z_raises_the_azimuth_and_gives_the_half_turn_exactly():
+    """Known values: 180 is HALF_TURN_Z bit for bit (the flip check's default unchanged);
+    turning the object by a about its z (right-handed) lowers the PASCAL3D+ azimuth of the
+    pose by a (the camera's azimuth is measured about the same axis)."""
+    np.testing.assert_array_equal(turn_about_z(180.0), HALF_TURN_Z)
+    np.testing.assert_array_equal(turn_about_z(-180.0), HALF_TURN_Z)
+    np.testing.assert_allclose(turn_about_z(90.0), [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-15)
+    vp = Viewpoint(0.7, 0.25, 0.05, 26.0, 28.0, 20.0, 375.0)
+    pose = pascal3d.to_cam_from_obj(vp, K)
+    turned = pose.copy()
+    turned[:3, :3] = pose[:3, :3] @ turn_about_z(45.0)
+    back = pascal3d.from_cam_from_obj(turned, K)
+    assert back.azimuth == pytest.approx(0.7 - math.pi / 4 + 2 * math.pi, abs=1e-9)
+    assert back.elevation == pytest.approx(0.25, abs=1e-9)
+    assert back.theta == pytest.approx(0.05, abs=1e-9)
+
+
+def test_the_turn_check_restarts_a_hypothesis_stuck_a_quarter_turn_off(mesh, vfeat):
+    """Closed loop: started 90 degrees off in azimuth at the true location and distance,
+    refinement and the flip check leave it more than 15 degrees off; with the turns
+    [180, -45, 45] the -45 turn of the refined hypothesis wins and the answer is right. The
+    trace names the winning turn (turn_deg) and every loser is dropped by it."""
+    start = lambda gt: gt @ np.block([[turn_about_z(90.0), np.zeros((3, 1))],  # noqa: E731
+                                      [np.zeros((1, 3)), np.ones((1, 1))]])  # fmt: skip
+    gt, flip_only, _ = _flip_run(mesh, vfeat, start, flip_steps=20)
+    assert len(flip_only) == 1
+    assert math.degrees(metrics.rotation_error(flip_only[0].cam_from_obj[:3, :3], gt[:3, :3])) > 15
+    gt, turned, events = _flip_run(mesh, vfeat, start, flip_steps=20, turns=(180.0, -45.0, 45.0))
+    assert len(turned) == 1
+    assert math.degrees(metrics.rotation_error(turned[0].cam_from_obj[:3, :3], gt[:3, :3])) < 5
+    assert turned[0].score > flip_only[0].score
+    proposed = {e["id"]: e for e in events if e["event"] == "proposed" and "flip_of" in e}
+    assert {i: (e["flip_of"], e["turn_deg"]) for i, e in proposed.items()} == {
+        1: (0, 180.0), 2: (0, -45.0), 3: (0, 45.0)}  # fmt: skip
+    winner = [e["id"] for e in events if e["event"] == "final"]
+    assert winner == [2]
+    dropped = sorted((e["id"], e["by"]) for e in events if e["event"] == "dropped")
+    assert dropped == [(0, 2), (1, 2), (3, 2)]
