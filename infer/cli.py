@@ -48,7 +48,6 @@ from infer import predictions as preds
 from infer import runs
 from infer.args import add_device_argument, check_device, iter_inputs
 from infer.config import InferConfig, load_infer_config
-from infer.estimate import NULL_TRACE, Trace
 from infer.intrinsics import DEFAULT_FOV_DEG, check_fov, parse_K, photo_intrinsics
 from infer.paths import check_output_dir, check_output_file, check_overlaps
 from posecore import interrupt, pascal3d, records
@@ -245,6 +244,8 @@ def _estimate(args, predictor, cfg, items, mine, info, box_file, identity, state
     """Estimate this shard's images not yet in the partial file, appending each as it is made;
     then, all done, write the outputs and remove the partial file. The exit code."""
     from tqdm import tqdm
+
+    from infer.estimate import NULL_TRACE, Trace  # torch: not for --help or a bad argument
 
     if predictor.calibration_path is not None and not args.quiet:
         p = cfg.estimate.min_probability

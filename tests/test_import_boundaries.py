@@ -50,6 +50,35 @@ def test_posecore_top_level_imports_no_torch():
     assert out.stdout.strip() == "False"
 
 
+def test_every_subcommand_help_imports_no_torch():
+    """`c2f SUB --help` (and so a bad argument, which argparse rejects before any work) loads no
+    torch: importing it costs 2-3 CPU-s, which `c2f infer --help` paid until session 15 (issue
+    #26). The modules that need it import it where the work starts. One process runs every
+    subcommand's --help in turn and names the first after which torch is loaded."""
+    code = (
+        "import contextlib, io, sys\n"
+        "from c2f.cli import COMMANDS, main\n"
+        "for name in COMMANDS:\n"
+        "    if name == 'viz':\n"
+        "        continue  # `c2f viz PLOT`: its --help lists the plots from their modules\n"
+        "    with contextlib.redirect_stdout(io.StringIO()):\n"
+        "        try:\n"
+        "            main([name, '--help'])\n"
+        "        except SystemExit:\n"
+        "            pass\n"
+        "    if 'torch' in sys.modules:\n"
+        "        print('torch after', name)\n"
+        "        break\n"
+        "else:\n"
+        "    print('no torch after', len(COMMANDS) - 1, 'subcommands')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    from c2f.cli import COMMANDS
+
+    assert out.stdout.strip() == f"no torch after {len(COMMANDS) - 1} subcommands"
+
+
 def test_posecore_records_imports_no_scipy_or_trimesh():
     """`import posecore.records` (every `c2f` process and Blender worker) leaves scipy, trimesh
     and networkx unimported (about 0.45 s of CPU at each start, issue #26): the modules that need
