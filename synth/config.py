@@ -151,6 +151,14 @@ class SynthConfig:
         "built-in categories used only as occluders (2 instances each in the pool)",
     )
     targets_per_scene: tuple[int, int] = option((1, 3), "target objects per scene: [min, max]")
+    target_size_ratio: float | None = option(
+        None,
+        "largest ratio of bounding radii among the targets of one scene (built-in shapes are "
+        "at real-world scale and one scene's targets share one camera distance): the first "
+        "target is drawn as before, each next one's category among those with an instance "
+        "keeping the scene's ratio within this, then such an instance; null: any sizes (as "
+        "before)",
+    )
     distractors: tuple[int, int] = option(
         (0, 0),
         "free distractor objects per scene, [min, max]: generic and occluder-category shapes "
@@ -333,6 +341,9 @@ def validate(cfg: SynthConfig) -> None:
             f"instances_per_category: expected >= 1, got {cfg.instances_per_category}"
         )
     pair("targets_per_scene", cfg.targets_per_scene, lo=1, integer=True)
+    ratio = cfg.target_size_ratio
+    if ratio is not None and (isinstance(ratio, bool) or not 1.0 <= ratio < math.inf):
+        raise ConfigError(f"target_size_ratio: expected null or a finite ratio >= 1, got {ratio!r}")
     pair("fov_deg", cfg.fov_deg, lo=1.0)
     if cfg.fov_deg[1] >= 170:
         raise ConfigError(f"fov_deg: expected values < 170, got {list(cfg.fov_deg)}")

@@ -9,7 +9,10 @@ image.
 Layout: the targets stand on the ground (z = 0) side by side across the camera's view (so
 that they rarely hide each other unless asked to), each turned to a random yaw; the camera looks at
 the group from a random azimuth and an elevation within the config's and the template's range,
-at the distance that gives the requested apparent size. Occluders aimed at a target start on
+at the distance that gives the requested apparent size. Built-in shapes are at real-world
+scale, so targets of different categories keep their true relative sizes (a bottle beside a
+sofa: a tenth of its bounding radius); `target_size_ratio` keeps one scene's targets within a
+ratio of radii so that none renders a few pixels tall. Occluders aimed at a target start on
 the ray from the camera to it; their final offsets are searched by the renderer
 (synth.occluder_placement) to reach the target's occlusion level.
 
@@ -415,8 +418,11 @@ def sample_scene(
     ladder = ladder_levels(cfg)
     entries: list[PoolEntry] = []
     for _ in range(n):
-        category = cfg.categories[int(rng.integers(len(cfg.categories)))]
-        cands = pool.by_category[category]
+        categories, cands_of = list(cfg.categories), pool.by_category
+        if cfg.target_size_ratio is not None and entries:
+            categories, cands_of = _size_compatible(cfg, pool, entries)
+        category = categories[int(rng.integers(len(categories)))]
+        cands = cands_of[category]
         entries.append(cands[int(rng.integers(len(cands)))])
 
     # Camera intrinsics: square pixels, the principal point centred or moved (principal_offset),
@@ -534,6 +540,24 @@ def sample_scene(
         views=view_cameras(cfg, template, seed, K, group_centre, objects[:n], radii),
         same_category_min_visible=cfg.occlusion.same_category_min_visible,
     )  # fmt: skip
+
+
+def _size_compatible(
+    cfg: SynthConfig, pool: ModelPool, chosen: list[PoolEntry]
+) -> tuple[list[str], dict[str, list[PoolEntry]]]:
+    """The target categories (in `cfg.categories` order) and, per category, the instances
+    that keep the bounding radii of `chosen` (the scene's targets so far, non-empty) plus the
+    next one within `cfg.target_size_ratio` (largest radius / smallest). The first target's
+    own instance always qualifies, so neither is ever empty."""
+    ratio = float(cfg.target_size_ratio or math.inf)
+    lo = min(e.radius for e in chosen)
+    hi = max(e.radius for e in chosen)
+    cands = {
+        c: [e for e in pool.by_category[c] if max(hi, e.radius) <= ratio * min(lo, e.radius)]
+        for c in dict.fromkeys(cfg.categories)
+    }
+    cands = {c: es for c, es in cands.items() if es}
+    return [c for c in cfg.categories if c in cands], cands
 
 
 def _drop_spec(cfg: SynthConfig) -> DropSpec | None:
