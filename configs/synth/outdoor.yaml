@@ -11,9 +11,10 @@
 #   on a slipway, on the apron), occluders on the ground between camera and target, no two
 #   meshes interpenetrating; its occluders reach L3 rarely, hence quotas up to L2;
 # - occluder_categories: the same seven (all already targets: no extra pool entries), so an
-#   occluding category shape is one of these, never a chair; category_occluder_share 0.8: most
-#   occluders are another category's shape (a bus hides a car), the rest generic shapes;
-#   same_category_share 0.25 keeps cars behind cars (scale 1, labelled targets when visible).
+#   occluding category shape is one of these, never a chair; same_category_share 0.25 keeps
+#   cars behind cars (scale 1, labelled targets when visible); category_occluder_share 0.8
+#   makes 80% of the other occluders another category's shape (a bus hides a car): 60% of
+#   all, the last 15% generic shapes.
 #   Other categories' occluders are scaled to their target's apparent size, as in every preset.
 name: c2f-outdoor
 resolution: [320, 240]
