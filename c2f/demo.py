@@ -1,6 +1,6 @@
 """`c2f demo`: the whole mission on built-in data, on this CPU, with a report.
 
-    c2f demo --out DIR [--minutes 30] [--categories car] [--tiny] [--closed-loop]
+    c2f demo --out DIR [--minutes 30] [--categories car[,bus,...]] [--tiny] [--closed-loop]
 
 Stages, each a `c2f` subprocess (so the demo keeps the packages' import rules) and each
 skipped when a re-run finds it finished (DIR/stages.json):
@@ -20,6 +20,16 @@ skipped when a re-run finds it finished (DIR/stages.json):
 The numbers in the report come from this run. --closed-loop runs the renderer + refinement
 closed loop instead (no training).
 
+Several categories (`--categories car,bottle`, distinct PASCAL3D+ names; plan_for): one model
+of all of them, and per category what one category gets at the same --minutes (--minutes is
+one category's budget): N x the training, test and val scenes and N x the training steps
+(the batches are split evenly over the categories, so each sees 1/N of the samples:
+docs/method.md, "Several categories"). The scenes keep 1-2 targets, of any of the categories,
+within TARGET_SIZE_RATIO of each other's bounding radius (presets written into DIR/presets:
+demo_train / demo_test plus `target_size_ratio`); the report adds acc @ pi/6 per category and
+level (`c2f eval --split test_LK` per level). The expected cost is printed at the start
+(expected_minutes). One category (the default, car) runs exactly as before.
+
 Exit codes (docs/design.md, "Command line"): 0 done; 2 bad input (a bad option, an --out that
 is a file, a malformed DIR/stages.json: one line on stderr, nothing written); 1 a failed run
 (a stage's command failed: its own message is above, the stage is named on the last line).
@@ -38,6 +48,7 @@ import time
 from pathlib import Path
 
 from posecore.outputs import check_output_dir
+from posecore.pascal3d import PASCAL3D_CATEGORIES
 
 ROOT = Path(__file__).resolve().parents[1]
 LEVELS = (0, 1, 2, 3)
@@ -45,6 +56,32 @@ LEVELS = (0, 1, 2, 3)
 #: encoder (docs/results.md, "Training levers": the recipe whose gain on unseen renders held on
 #: two training seeds and three eval seeds).
 TRAIN_CONFIG = "configs/train/cpu_diverse.yaml"
+#: Several categories: the largest ratio of bounding radii among one scene's targets (synth
+#: `target_size_ratio`). Built-in shapes are at real-world scale and a scene's targets share one
+#: camera distance, so the smaller target is at least 1/4 of the larger's apparent size (0.3-0.6
+#: of the image width: >= 24 px of 320): a bicycle or motorbike beside a car, a bottle beside a
+#: monitor, never beside a bus (configs/synth/outdoor.yaml's ratio).
+TARGET_SIZE_RATIO = 4.0
+#: The car demo that the expected cost of several categories scales (docs/performance.md,
+#: "The demo and the tests": session 11, idle 2-core machine, 23.3 min): its plan at --minutes
+#: 30 and its stages' seconds.
+REFERENCE_PLAN = {"train_scenes": 160, "test_scenes": 12, "val_scenes": 8, "steps": 1500}
+REFERENCE_SECONDS = {"synth-train": 145.0, "synth-test": 63.0, "synth-val": 40.0,
+                     "train": 873.0, "calibrate": 90.0, "infer": 141.0, "eval": 1.0}  # fmt: skip
+#: How a training step grows with the categories: the loss's share of a car step (forward 66
+#: of 536 ms, docs/performance.md "A training step by part"; its backward taken as large) and
+#: its growth per further category ((2.6 / 0.65 - 1) / 11: forward + backward of the loss with
+#: twelve categories against one, docs/method.md "Several categories").
+LOSS_SHARE, LOSS_GROWTH = 0.25, 0.27
+#: How an image's inference grows: each further category's coarse stage (0.173 s, the whole
+#: grid, docs/performance.md "Inference") over the car demo's 141 s / 48 images; the
+#: refinement of the hypotheses kept is taken as unchanged (an image holds 1-2 targets).
+COARSE_SECONDS, IMAGE_SECONDS = 0.173, 141.0 / 48
+
+
+def category_names(text: str) -> list[str]:
+    """The names of --categories (comma-separated, blanks around each dropped)."""
+    return [c.strip() for c in text.split(",")]
 
 
 def _c2f(*args: str) -> list[str]:
@@ -86,10 +123,17 @@ def check_args(args: argparse.Namespace) -> None:
         raise DemoInputError(f"--minutes: expected a number > 0, got {args.minutes}")
     if args.workers < 1:
         raise DemoInputError(f"--workers: expected an integer >= 1, got {args.workers}")
-    names = [c.strip() for c in args.categories.split(",")]
+    names = category_names(args.categories)
     if not all(names):
         raise DemoInputError(
             f"--categories: expected comma-separated names (e.g. car), got {args.categories!r}"
+        )
+    if len(set(names)) != len(names):
+        raise DemoInputError(f"--categories: expected distinct names, got {args.categories!r}")
+    unknown = [c for c in names if c not in PASCAL3D_CATEGORIES]
+    if unknown:
+        raise DemoInputError(
+            f"--categories: unknown {unknown} (built-in shapes: {', '.join(PASCAL3D_CATEGORIES)})"
         )
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -146,8 +190,25 @@ def preset_steps(config: str | Path = TRAIN_CONFIG) -> int:
     return cfg.optim.max_steps
 
 
-def plan_for(minutes: float, tiny: bool) -> dict:
-    """Sizes of every stage for a time budget (measured on 2 CPU cores, see the README)."""
+def plan_for(minutes: float, tiny: bool, n_categories: int = 1) -> dict:
+    """Sizes of every stage for a time budget (measured on 2 CPU cores, see the README).
+
+    n_categories > 1: the scene counts (train, test and val, per level) and the training steps
+    of one category times n_categories, so that each category gets one category's data and,
+    with the batches split evenly over the categories, one category's samples; and
+    `target_size_ratio` (TARGET_SIZE_RATIO) for the presets. One category: the plan as it
+    always was, no key more (an earlier run's DIR/stages.json compares equal and is reused).
+    """
+    plan = _one_category_plan(minutes, tiny)
+    if n_categories == 1:
+        return plan
+    for key in ("train_scenes", "test_scenes", "val_scenes", "steps"):
+        plan[key] *= n_categories
+    plan["target_size_ratio"] = TARGET_SIZE_RATIO
+    return plan
+
+
+def _one_category_plan(minutes: float, tiny: bool) -> dict:
     if tiny:
         return {"train_scenes": 6, "test_scenes": 2, "val_scenes": 1, "steps": 4,
                 "resolution": "160x120",
@@ -167,12 +228,41 @@ def plan_for(minutes: float, tiny: bool) -> dict:
     }
 
 
+def expected_minutes(plan: dict, n_categories: int) -> dict[str, float]:
+    """An estimate of each stage's wall minutes on an idle 2-core machine: the car demo's
+    measured stage seconds (REFERENCE_SECONDS) times the plan's counts over its
+    (REFERENCE_PLAN), a training step times 1 + LOSS_SHARE * LOSS_GROWTH * (N - 1) and an image
+    times 1 + (N - 1) * COARSE_SECONDS / IMAGE_SECONDS. Also "total". Process starts and
+    coarse caches (2 s per category, once) are left out: for full-sized plans, not --tiny."""
+    n1 = n_categories - 1
+    step = 1.0 + LOSS_SHARE * LOSS_GROWTH * n1
+    image = 1.0 + n1 * COARSE_SECONDS / IMAGE_SECONDS
+    test = plan["test_scenes"] / REFERENCE_PLAN["test_scenes"]
+    val = plan["val_scenes"] / REFERENCE_PLAN["val_scenes"]
+    factor = {
+        "synth-train": plan["train_scenes"] / REFERENCE_PLAN["train_scenes"],
+        "synth-test": test,
+        "synth-val": val,
+        "train": plan["steps"] / REFERENCE_PLAN["steps"] * step,
+        "calibrate": val * image,
+        "infer": test * image,
+        "eval": test,
+    }
+    out = {k: REFERENCE_SECONDS[k] * f / 60.0 for k, f in factor.items()}
+    out["total"] = sum(out.values())
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of `c2f demo`; returns the exit code (0 done, 2 bad input, 1 failed)."""
     ap = argparse.ArgumentParser(prog="c2f demo", description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/demo")
     ap.add_argument("--minutes", type=float, default=30.0, help="time budget (default 30)")
-    ap.add_argument("--categories", default="car")
+    ap.add_argument(
+        "--categories", default="car",
+        help="comma-separated categories (default car); several: one model of all, each with "
+        "one category's data and steps",
+    )  # fmt: skip
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--tiny", action="store_true", help="seconds-sized run (tests)")
     ap.add_argument("--closed-loop", action="store_true", help="renderer closed loop only")
@@ -201,23 +291,34 @@ def main(argv: list[str] | None = None) -> int:
 def _run(args: argparse.Namespace, stages: Stages) -> None:
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    plan = plan_for(args.minutes, args.tiny)
-    plan["categories"] = args.categories
+    names = category_names(args.categories)
+    plan = plan_for(args.minutes, args.tiny, len(names))
+    # One category: the option as given (the plan and commands of every earlier run).
+    plan["categories"] = args.categories if len(names) == 1 else ",".join(names)
+    if len(names) > 1:
+        _print_plan(plan, names, args.tiny)
     t_start = time.perf_counter()
     common = [
-        "--categories", args.categories, "--resolution", plan["resolution"],
+        "--categories", plan["categories"], "--resolution", plan["resolution"],
         "--samples", str(plan["samples"]), "--workers", str(args.workers), "--quiet",
     ]  # fmt: skip
+    train_preset, test_preset = "configs/synth/demo_train.yaml", "configs/synth/demo_test.yaml"
+    if len(names) > 1:
+        train_preset, test_preset = (
+            str(write_ratio_preset(ROOT / p, out / "presets", plan["target_size_ratio"]))
+            for p in (train_preset, test_preset)
+        )
     train_data, test_data = out / "data_train", out / "data_test"
-    stages.run("synth-train", [_c2f("synth", "--config", "configs/synth/demo_train.yaml",
+    stages.run("synth-train", [_c2f("synth", "--config", train_preset,
                "--out", str(train_data), "--scenes", str(plan["train_scenes"]), "--seed", "1",
                *common)], plan)  # fmt: skip
-    stages.run("synth-test", _level_splits(test_data, "test", plan["test_scenes"], 100, common),
-               plan)  # fmt: skip
+    stages.run("synth-test", _level_splits(test_data, "test", plan["test_scenes"], 100, common,
+               test_preset), plan)  # fmt: skip
     # Validation scenes (the test generator, another seed, every level) before training: the
     # run validates on them (`--val`, the same images for every seed) and calibrates on them.
     val_data = out / "data_val"
-    stages.run("synth-val", _level_splits(val_data, "val", plan["val_scenes"], 7, common), plan)
+    stages.run("synth-val", _level_splits(val_data, "val", plan["val_scenes"], 7, common,
+               test_preset), plan)  # fmt: skip
     run_dir = out / "run"
     train_cmd = _c2f(
         "train", "--config", TRAIN_CONFIG, "--data", str(train_data), "--val", str(val_data),
@@ -240,22 +341,67 @@ def _run(args: argparse.Namespace, stages: Stages) -> None:
                "--quiet")], plan)  # fmt: skip
     keep_first_overlays(viz, plan["viz"])
     metrics = out / "metrics.json"
-    stages.run("eval", [_c2f("eval", "--pred", str(pred), "--gt", str(test_data),
-                             "--out", str(metrics))], plan)  # fmt: skip
+    eval_cmds = [_c2f("eval", "--pred", str(pred), "--gt", str(test_data), "--out", str(metrics))]
+    # Several categories: one evaluation per level split too, whose per_category is the
+    # categories' figures at that level (each test split holds one level).
+    by_level = {lv: out / f"metrics_L{lv}.json" for lv in LEVELS} if len(names) > 1 else {}
+    for lv, path in by_level.items():
+        eval_cmds.append(_c2f("eval", "--pred", str(pred), "--gt", str(test_data),
+                              "--split", f"test_L{lv}", "--out", str(path)))  # fmt: skip
+    stages.run("eval", eval_cmds, plan)
     _overlays(ckpt, test_data, viz, plan)
-    write_report(out, metrics, stages, viz, time.perf_counter() - t_start)
+    write_report(out, metrics, stages, viz, time.perf_counter() - t_start, names, by_level)
     print(f"[demo] report: {out / 'report.md'}")
 
 
+def _print_plan(plan: dict, names: list[str], tiny: bool) -> None:
+    """The plan of several categories and its expected cost (expected_minutes), before any
+    stage runs."""
+    n = len(names)
+    print(f"[demo] {n} categories ({', '.join(names)}): one model; {plan['train_scenes']} "
+          f"training scenes, {plan['test_scenes']} test and {plan['val_scenes']} val scenes "
+          f"per level, {plan['steps']} steps ({n} x one category's); targets of a scene "
+          f"within {plan['target_size_ratio']:g}x of each other's bounding radius",
+          flush=True)  # fmt: skip
+    if tiny:
+        return
+    cost = expected_minutes(plan, n)
+    stages = ", ".join(f"{k} {v:.0f}" for k, v in cost.items() if k != "total")
+    print(f"[demo] expected cost: about {cost['total']:.0f} min on an idle 2-core machine "
+          f"({stages}; scaled from the car demo's measured stages, docs/performance.md)",
+          flush=True)  # fmt: skip
+
+
+def write_ratio_preset(preset: Path, folder: Path, ratio: float) -> Path:
+    """FOLDER/<preset's name>: the preset's text with `target_size_ratio: RATIO` appended
+    (c2f synth takes no override of it), rewritten only when it differs (a finished dataset
+    of the same text resumes); its path."""
+    text = preset.read_text()
+    if "target_size_ratio" in text:  # a preset that sets its own would have two keys
+        raise DemoInputError(f"{preset}: already sets target_size_ratio")
+    text += (f"# c2f demo, several categories: one scene's targets within {ratio:g}x of each "
+             f"other's bounding radius\ntarget_size_ratio: {ratio!r}\n")  # fmt: skip
+    path = folder / preset.name
+    if not (path.is_file() and path.read_text() == text):
+        folder.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    return path
+
+
 def _level_splits(
-    data: Path, prefix: str, scenes: int, seed: int, common: list[str]
+    data: Path,
+    prefix: str,
+    scenes: int,
+    seed: int,
+    common: list[str],
+    preset: str = "configs/synth/demo_test.yaml",
 ) -> list[list[str]]:
-    """The `c2f synth` command of splits PREFIX_L0 .. PREFIX_L3 (configs/synth/demo_test.yaml):
+    """The `c2f synth` command of splits PREFIX_L0 .. PREFIX_L3 (`preset`, demo_test.yaml):
     the same scenes (seed) at every level, only the occluders differ. One command renders all
     four with one pool of Blender workers (a worker's start costs more than a tiny scene)."""
     levels = ",".join(str(lv) for lv in LEVELS)
     return [
-        _c2f("synth", "--config", "configs/synth/demo_test.yaml", "--out", str(data),
+        _c2f("synth", "--config", preset, "--out", str(data),
              "--scenes", str(scenes), "--seed", str(seed), "--split", f"{prefix}_L{{level}}",
              "--occlusion-level", levels, *common)
     ]  # fmt: skip
@@ -314,15 +460,46 @@ def _overlays(ckpt: Path, test_data: Path, viz: Path, plan: dict) -> None:
             raise StageError("overlays", cmd)
 
 
-def write_report(out: Path, metrics_path: Path, stages: Stages, viz: Path, wall: float) -> None:
+def per_category_table(metrics: dict, by_level: dict[int, dict], names: list[str]) -> list[str]:
+    """Markdown lines: a row per category, acc @ pi/6 and the targets' count n at each level
+    (the per_category of `c2f eval --split test_LK`) and over all levels (metrics.json's);
+    "-" where the category had no target."""
+
+    def cell(m: dict) -> str:
+        s = m.get("per_category", {}).get(c)
+        if not s or not s.get("n"):
+            return "-"
+        acc = s.get("acc_pi6")
+        return f"{'-' if acc is None else f'{acc:.3f}'} ({s['n']})"
+
+    lines = ["| category | " + " | ".join(f"L{lv}" for lv in by_level) + " | all |",
+             "| --- " * (len(by_level) + 2) + "|"]  # fmt: skip
+    for c in names:
+        cells = [cell(by_level[lv]) for lv in by_level] + [cell(metrics)]
+        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def write_report(
+    out: Path,
+    metrics_path: Path,
+    stages: Stages,
+    viz: Path,
+    wall: float,
+    names: list[str] | None = None,
+    by_level: dict[int, Path] | None = None,
+) -> None:
+    """DIR/report.md. names: the categories; by_level (several categories): each level's
+    metrics file, for the per-category table."""
     m = json.loads(metrics_path.read_text())
     table = metrics_path.with_suffix(".md").read_text()
     recipe = Path(TRAIN_CONFIG).name
+    shapes = "cars" if not names or len(names) == 1 else "shapes of " + ", ".join(names)
     lines = [
         "# c2f demo report",
         "",
         f"Date: {time.strftime('%Y-%m-%d %H:%M')}, machine: {os.cpu_count()} CPU cores.",
-        "Everything below was measured in this run: built-in procedural cars rendered with",
+        f"Everything below was measured in this run: built-in procedural {shapes} rendered with",
         f"Blender, a {recipe} model trained on them, coarse-to-fine inference with",
         "multi-object reasoning on held-out scenes at occlusion levels L0-L3.",
         "",
@@ -330,6 +507,10 @@ def write_report(out: Path, metrics_path: Path, stages: Stages, viz: Path, wall:
         "",
         table,
     ]
+    if names and by_level:
+        levels = {lv: json.loads(p.read_text()) for lv, p in by_level.items()}
+        lines += ["## Per category: acc @ pi/6 (n targets) per occlusion level", "",
+                  *per_category_table(m, levels, names), ""]  # fmt: skip
     if (metrics_path.with_suffix(".png")).is_file():
         lines += ["![accuracy vs occlusion level](metrics.png)", ""]
     l0 = m.get("per_level", {}).get("0", {}).get("acc_pi6")
