@@ -7,10 +7,12 @@ STAMP := $(VENV)/.installed-stamp
 
 .PHONY: demo test lint venv clean
 
+# pip --no-compile: byte-compiling every installed module (torch, bpy's scripts) cost 37 of the
+# install's 99 CPU-s (2026-12-24); Python compiles and caches the modules a run imports instead.
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,synth]'
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev,synth]'
 	touch $(STAMP)
 
 venv: $(STAMP)
