@@ -7,16 +7,10 @@ STAMP := $(VENV)/.installed-stamp
 
 .PHONY: demo test lint venv clean
 
-# pip --no-compile: byte-compiling every installed module cost 37 of the install's 99 CPU-s
-# (2026-12-24); Python compiles and caches the modules a run imports instead, except inside
-# Blender, which writes no bytecode (sys.dont_write_bytecode): bpy's own 827 modules are
-# compiled here (3 CPU-s), as an uncompiled bpy import costs 0.2-0.9 CPU-s more at every start.
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev,synth]'
-	$(BIN)/python -m compileall -q -j 0 \
-	    $$($(BIN)/python -c 'import importlib.util as u, os; print(os.path.dirname(u.find_spec("bpy").origin))')
+	$(BIN)/python -m pip install --quiet -e '.[dev,synth]'
 	touch $(STAMP)
 
 venv: $(STAMP)
