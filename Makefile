@@ -7,6 +7,9 @@ STAMP := $(VENV)/.installed-stamp
 
 .PHONY: demo test lint venv clean
 
+# pip byte-compiles what it installs: keep it. Where PYTHONDONTWRITEBYTECODE is set (this
+# machine; `import bpy` sets it too) nothing is cached at run time, and --no-compile doubled
+# the test suite's time (docs/performance.md, session 15).
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
