@@ -216,15 +216,36 @@ class NeuralMesh(nn.Module):
         return MeshStats(fs, cnt, clutter.detach().float(), clutter_valid.bool())
 
 
+#: The module key of a category whose name is an attribute of nn.ModuleDict (PASCAL3D+'s
+#: "train" is nn.Module.train, which ModuleDict refuses as a key) or starts with this prefix:
+#: KEY_PREFIX + name. Every other category is its own key, so the state dicts of earlier
+#: checkpoints ("meshes.car.vertices", ...) stay as they were.
+KEY_PREFIX = "category:"
+_MODULE_DICT = nn.ModuleDict()
+
+
+def module_key(category: str) -> str:
+    """The ModuleDict key (and state-dict name part) of a category (KEY_PREFIX)."""
+    if hasattr(_MODULE_DICT, category) or category.startswith(KEY_PREFIX):
+        return KEY_PREFIX + category
+    return category
+
+
+def category_of_key(key: str) -> str:
+    """The category of a ModuleDict key: module_key's inverse."""
+    return key[len(KEY_PREFIX) :] if key.startswith(KEY_PREFIX) else key
+
+
 class NeuralMeshBank(nn.Module):
-    """The neural meshes of all trained categories, keyed by category name."""
+    """The neural meshes of all trained categories, keyed by category name (stored under
+    module_key(name): "train" as "category:train")."""
 
     def __init__(self, meshes: dict[str, NeuralMesh]) -> None:
         super().__init__()
         for name in meshes:
             if not name or "." in name:
                 raise ValueError(f"category name: expected no '.', got {name!r}")
-        self.meshes = nn.ModuleDict(meshes)
+        self.meshes = nn.ModuleDict({module_key(n): m for n, m in meshes.items()})
 
     @classmethod
     def create(
@@ -248,12 +269,13 @@ class NeuralMeshBank(nn.Module):
     @classmethod
     def from_state_dict(cls, state: dict[str, torch.Tensor]) -> NeuralMeshBank:
         """Rebuild a bank from its state_dict (shapes and geometry come from the tensors)."""
-        names = sorted({k.split(".")[1] for k in state if k.startswith("meshes.")})
+        # sorted by category name, as create() orders them (a "category:" key sorts elsewhere)
+        names = sorted({category_of_key(k.split(".")[1]) for k in state if k.startswith("meshes.")})
         if not names:
             raise ValueError("memory state: no 'meshes.<category>.*' entries")
         meshes = {}
         for n in names:
-            p = f"meshes.{n}."
+            p = f"meshes.{module_key(n)}."
             try:
                 m = NeuralMesh(
                     state[p + "vertices"],
@@ -272,15 +294,15 @@ class NeuralMeshBank(nn.Module):
 
     @property
     def categories(self) -> list[str]:
-        return list(self.meshes.keys())
+        return [category_of_key(k) for k in self.meshes.keys()]
 
     def __getitem__(self, category: str) -> NeuralMesh:
-        if category not in self.meshes:
+        if category not in self:
             raise KeyError(f"category {category!r}: not in the bank {self.categories}")
-        return self.meshes[category]
+        return self.meshes[module_key(category)]
 
     def __contains__(self, category: object) -> bool:
-        return category in self.meshes
+        return isinstance(category, str) and module_key(category) in self.meshes
 
     def __len__(self) -> int:
         return len(self.meshes)
@@ -289,7 +311,7 @@ class NeuralMeshBank(nn.Module):
         """(2,) float64 checksum of all memory contents (equal banks give equal digests)."""
         total = torch.zeros(2, dtype=torch.float64)
         for i, name in enumerate(self.categories):
-            m = self.meshes[name]
+            m = self[name]
             w = float(i + 1)
             total[0] += w * m.vertex_features.double().sum().cpu()
             total[1] += w * (m.clutter.double().sum() + m.clutter_ptr.double()).cpu()

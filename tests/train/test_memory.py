@@ -72,6 +72,29 @@ def test_bank_round_trip_through_state_dict():
         bank["bike"]
 
 
+def test_a_category_named_like_a_module_attribute_round_trips():
+    """PASCAL3D+'s "train" is nn.Module.train, which nn.ModuleDict refuses as a key (bench/
+    categories.py's twelve-category run failed on it): such a category is stored as
+    "category:train", every other under its own name (earlier checkpoints' state dicts keep
+    their keys), and the bank reads, orders and round-trips it by its name."""
+    from train.memory import category_of_key, module_key
+
+    assert module_key("car") == "car" and module_key("train") == "category:train"
+    for name in ("train", "eval", "training", "cuda", "keys", "category:x", "car", "tvmonitor"):
+        assert category_of_key(module_key(name)) == name
+    cuboids = {"train": ([-5, -1, -1], [5, 1, 1]), "car": ([-1, -2, -0.5], [1, 2, 0.5]),
+               "bus": ([-3, -1, -1], [3, 1, 1])}  # fmt: skip
+    bank = NeuralMeshBank.create(cuboids, 60, 8, 5, seed=1)
+    assert bank.categories == ["bus", "car", "train"] and "train" in bank and "eval" not in bank
+    state = bank.state_dict()
+    assert "meshes.car.vertices" in state and "meshes.category:train.vertices" in state
+    again = NeuralMeshBank.from_state_dict(state)
+    assert again.categories == ["bus", "car", "train"]
+    assert again["train"].upper.tolist() == [5.0, 1.0, 1.0]
+    torch.testing.assert_close(again.digest(), bank.digest())
+    assert callable(again.train) and again.train(False) is again  # the method is untouched
+
+
 def test_bad_stats_shape_raises():
     m = _mesh()
     with pytest.raises(ValueError, match="feature_sum"):
