@@ -97,7 +97,7 @@ from infer.matching import (
 )
 from infer.paths import check_output_file, check_overlaps
 from infer.reliability import plot_reliability, reliability
-from posecore import metrics, records
+from posecore import metrics, pascal3d, records
 from posecore.cuboid import add_keypoints, diagonal
 
 #: The mAP's default ADD threshold: the paper's 5.0 in the dataset's length unit (5 m on our
@@ -156,6 +156,9 @@ class MatchedObject:
     diameter: float
     where: tuple[str, int, int, int] = ("", 0, 0, 0)
     requested: int | None = None
+    #: the estimate's ray elevation minus the target's (radians, posecore.pascal3d
+    #: ray_elevation; NaN = missed): > 0 means seen from higher above than it is
+    elev_err: float = math.nan
 
 
 def evaluate(
@@ -225,6 +228,7 @@ def evaluate(
             aps = [ap(c, level, add) for c in sorted(cats) if gts[c]]
             aps = [a for a in aps if not math.isnan(a)]
             s[key] = float(np.mean(aps)) if aps else float("nan")
+        s.update(elevation_figures([m.elev_err for m in objs]))
         return s
 
     cats = {m.category for m in matched}
@@ -450,10 +454,33 @@ def _evaluate_frame(key, frame, requested, im, info, kps, sym, dets, gts) -> lis
         diameter = diagonal(kps[cat].min(0), kps[cat].max(0))  # the cuboid's bounds
         poses = [g for _, g in cat_gts]
         matches = _match(cat_preds, poses, kps[cat], max_add=diameter, symmetry=sym[cat])
-        for (j, g), (rot, add) in zip(cat_gts, matches, strict=True):
+        for (j, g), (rot, add, elev) in zip(cat_gts, matches, strict=True):
             out.append(MatchedObject(cat, _level(g), rot, add, diameter, (*key, j),
-                                     requested.get(j)))  # fmt: skip
+                                     requested.get(j), elev))  # fmt: skip
     return out
+
+
+#: degrees beyond which an estimate's elevation counts as too high or too low
+ELEVATION_MISS_DEG = 10.0
+
+
+def elevation_figures(elev_errs) -> dict[str, float]:
+    """Where the matched estimates see their targets from (signed errors, radians; NaN =
+    missed, left out): `median_elev_err_deg`, the median of the estimate's ray elevation minus
+    the target's (> 0: seen from higher above), and `elev_high_10` / `elev_low_10`, the
+    shares of matched targets whose elevation is more than ELEVATION_MISS_DEG too high / too
+    low (NaN without a matched target). A bias here separates a viewpoint the stage cannot
+    tell (elevation under occlusion, docs/results.md) from a wrong azimuth."""
+    e = np.degrees(np.asarray(elev_errs, dtype=float))
+    e = e[~np.isnan(e)]
+    if e.size == 0:
+        return {"median_elev_err_deg": math.nan, "elev_high_10": math.nan,
+                "elev_low_10": math.nan}  # fmt: skip
+    return {
+        "median_elev_err_deg": float(np.median(e)),
+        "elev_high_10": float((e > ELEVATION_MISS_DEG).mean()),
+        "elev_low_10": float((e < -ELEVATION_MISS_DEG).mean()),
+    }
 
 
 def _level(o: records.ObjectRecord) -> int | None:
@@ -462,10 +489,11 @@ def _level(o: records.ObjectRecord) -> int | None:
 
 def _match(
     cat_preds, cat_gts, keypoints, max_add: float, symmetry: str = "none"
-) -> list[tuple[float, float]]:
-    """(rotation error, ADD) of each ground truth after `match_to_targets`; (NaN, NaN) for a
-    ground truth no prediction claimed. Errors modulo the category's symmetry."""
-    errors = [(math.nan, math.nan)] * len(cat_gts)
+) -> list[tuple[float, float, float]]:
+    """(rotation error, ADD, signed ray-elevation error) of each ground truth after
+    `match_to_targets`; NaNs for a ground truth no prediction claimed. Rotation errors and ADD
+    modulo the category's symmetry (a turn about z leaves the elevation as it is)."""
+    errors = [(math.nan, math.nan, math.nan)] * len(cat_gts)
     gt_poses = [g.cam_from_obj for g in cat_gts]
     claims = match_to_targets([o.cam_from_obj for o in cat_preds], gt_poses, keypoints, max_add,
                               symmetry)  # fmt: skip
@@ -474,7 +502,9 @@ def _match(
             continue
         j, add = claim
         R_gt = gt_poses[j][:3, :3]
-        errors[j] = (float(metrics.rotation_error(o.cam_from_obj[:3, :3], R_gt, symmetry)), add)
+        elev = pascal3d.ray_elevation(o.cam_from_obj) - pascal3d.ray_elevation(gt_poses[j])
+        errors[j] = (float(metrics.rotation_error(o.cam_from_obj[:3, :3], R_gt, symmetry)), add,
+                     elev)  # fmt: skip
     return errors
 
 

@@ -159,6 +159,20 @@ def angles_from_rotation(R) -> tuple[float, float, float]:
     return azimuth % _TWO_PI, elevation, theta
 
 
+def ray_elevation(cam_from_obj) -> float:
+    """The camera's elevation above the object's horizon, radians: asin(-up . t / |t|), with up
+    the object's z axis in the camera frame and t its origin (cam_from_obj (4, 4)). It is the
+    angle between the line of sight and the object's ground plane, so it does not depend on
+    where in the image the object lies (`angles_from_rotation`'s elevation is measured from the
+    optical axis instead, and moves with the image position)."""
+    T = np.asarray(cam_from_obj, dtype=float)
+    t = T[:3, 3]
+    n = float(np.linalg.norm(t))
+    if not n > 0:
+        raise ValueError("cam_from_obj: expected the object origin away from the camera")
+    return math.asin(float(np.clip(-(T[:3, 2] @ t) / n, -1.0, 1.0)))
+
+
 def _angles_vp(vp: Viewpoint) -> np.ndarray:
     return rotation_from_angles(vp.azimuth, vp.elevation, vp.theta)
 
