@@ -79,6 +79,23 @@ def test_every_subcommand_help_imports_no_torch():
     assert out.stdout.strip() == f"no torch after {len(COMMANDS) - 1} subcommands"
 
 
+def test_training_and_inference_import_no_torchvision_until_a_resnet_is_built():
+    """The modules every `c2f train` / `c2f infer` process imports leave torchvision (and the
+    torch._dynamo it pulls in through torchvision.ops) unimported: about 3 CPU-s at each start
+    on this machine (issue #26). A ResNet built afterwards in the same process still works."""
+    code = (
+        "import sys, train.loop, train.cli, infer.estimate, infer.predictor\n"
+        "print(sorted(m for m in ('torchvision', 'torch._dynamo') if m in sys.modules))\n"
+        "from train.backbones.resnet import ResNetEncoder\n"
+        "print(ResNetEncoder('resnet18').channels)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    assert lines[0] == "[]", f"training and inference modules also imported {lines[0]}"
+    assert lines[1] == "(128, 256, 512)"
+
+
 def test_posecore_records_imports_no_scipy_or_trimesh():
     """`import posecore.records` (every `c2f` process and Blender worker) leaves scipy, trimesh
     and networkx unimported (about 0.45 s of CPU at each start, issue #26): the modules that need

@@ -12,17 +12,27 @@ from __future__ import annotations
 from pathlib import Path
 
 import torch
-import torchvision
 from torch import nn
 
 #: ImageNet input normalisation of torchvision's weights (RGB in [0, 1]).
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
+#: name -> (torchvision.models builder, its weights enum, channels at strides 8, 16, 32).
+#: torchvision is imported where a ResNet is built, not with this module: importing it pulls in
+#: torchvision.ops and with them torch._dynamo, 1.3 of the 5.6 s a `c2f train` or `c2f infer`
+#: process spent importing on this CPU (python -X importtime, 2026-12-25), and the default
+#: encoder (EfficientNet-Lite0) never needs it.
 _BUILDERS = {
-    "resnet18": (torchvision.models.resnet18, "ResNet18_Weights", (128, 256, 512)),
-    "resnet50": (torchvision.models.resnet50, "ResNet50_Weights", (512, 1024, 2048)),
+    "resnet18": ("resnet18", "ResNet18_Weights", (128, 256, 512)),
+    "resnet50": ("resnet50", "ResNet50_Weights", (512, 1024, 2048)),
 }
+
+
+def _models():
+    import torchvision.models
+
+    return torchvision.models
 
 
 def imagenet_weights_path(name: str) -> Path:
@@ -34,7 +44,7 @@ def imagenet_weights_path(name: str) -> Path:
             alternatives (a state-dict path, or `none` for random init).
     """
     _, weights_enum, _ = _BUILDERS[name]
-    url = getattr(torchvision.models, weights_enum).IMAGENET1K_V1.url
+    url = getattr(_models(), weights_enum).IMAGENET1K_V1.url
     path = Path(torch.hub.get_dir()) / "checkpoints" / url.rsplit("/", 1)[-1]
     if not path.is_file():
         raise FileNotFoundError(
@@ -56,8 +66,8 @@ class ResNetEncoder(nn.Module):
         super().__init__()
         if name not in _BUILDERS:
             raise ValueError(f"name: expected one of {sorted(_BUILDERS)}, got {name!r}")
-        build, weights_enum, channels = _BUILDERS[name]
-        net = build(weights=None)
+        builder, _, channels = _BUILDERS[name]
+        net = getattr(_models(), builder)(weights=None)
         if weights is not None:
             path = imagenet_weights_path(name) if str(weights) == "imagenet" else Path(weights)
             if not path.is_file():
