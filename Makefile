@@ -7,13 +7,20 @@ STAMP := $(VENV)/.installed-stamp
 
 .PHONY: demo test lint venv clean
 
-# pip byte-compiles what it installs: keep it. Where PYTHONDONTWRITEBYTECODE is set (this
-# machine; `import bpy` sets it too) nothing is cached at run time, and --no-compile doubled
-# the test suite's time (docs/performance.md, session 15).
+# Everything installed is byte-compiled: where PYTHONDONTWRITEBYTECODE is set (this machine;
+# `import bpy` sets it too) nothing is cached at run time, and without the .pyc files the test
+# suite took twice as long (docs/performance.md, session 15). pip compiles on one core; compileall
+# -j 0 does the same files on every core (94 -> 79 s for the install here, session 16). Its exit
+# status is dropped because third-party sources hold files for newer Pythons (torch's
+# py312_intrinsics.py) that no 3.11 compiles; pip skips them the same way.
+COMPILE := $(BIN)/python -m compileall -q -j 0
+SOURCES := c2f posecore infer train synth datasets testing bench
+
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,synth]'
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev,synth]'
+	$(COMPILE) $(VENV)/lib > /dev/null || true
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -25,7 +32,10 @@ lint: $(STAMP)
 
 # Both cores: each worker takes whole test files that share a module fixture, heaviest first
 # (tests/conftest.py, schedule_for_workers); `pytest -m "not slow"` is the quick serial loop.
+# The project's own modules are compiled too (each test process imports them; up-to-date files
+# are skipped, so this costs about a second after the first run).
 test: lint
+	$(COMPILE) $(SOURCES) > /dev/null
 	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder
 
 demo: $(STAMP)
