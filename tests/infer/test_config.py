@@ -86,8 +86,8 @@ def test_presets_load_to_their_values(tmp_path):
     assert fast == InferConfig(
         grid=GridConfig(azimuths=8, elevations=2, thetas=1, distances=7),
         coarse=CoarseConfig(max_peaks=4),
-        refine=RefineConfig(steps=150, milestones=(60, 110)),
-        estimate=EstimateConfig(second_round_steps=60),
+        refine=RefineConfig(steps=150, milestones=(60, 110), patience=25),
+        estimate=EstimateConfig(second_round_steps=40, flip_steps=40),
         image_scale=1.0,
     )
     # and back: plain data (YAML, JSON) of a config loads to the same config
