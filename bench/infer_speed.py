@@ -11,6 +11,15 @@ known poses, testing.features) so that the figures need no trained checkpoint; t
 timing does not depend on its weights.
 
     python bench/infer_speed.py [--repeats 3] [--smoke]
+
+`--images DATASET` times `c2f infer` itself on real images instead (issue #26's per-image
+figure): two runs of the same command, with `--max-images 1` and with `--max-images N`, so that
+the process start, the model load and the coarse cache count once; prints one JSON line
+(`bench: infer_speed_images`): `s_per_image` = (wall N - wall 1) / (N - 1), the same in CPU
+seconds (user + sys of the child, RUSAGE_CHILDREN), and `s_per_image_with_start` = wall N / N.
+
+    python bench/infer_speed.py --images DATASET [--checkpoint C] [--max-images 40]
+        [--config configs/infer/fast.yaml]      # C: default the shipped model
 """
 
 from __future__ import annotations
@@ -21,8 +30,12 @@ import json
 import math
 import os
 import platform
+import resource
+import subprocess
+import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -54,11 +67,57 @@ def median_time(fn, repeats: int) -> float:
     return float(np.median(times))
 
 
+def _timed_infer(args, n: int, out: Path) -> tuple[float, float]:
+    """(wall s, CPU s of the child) of one `c2f infer` of the first n images of args.images."""
+    cmd = [sys.executable, "-m", "c2f", "infer", "--input", args.images, "--out", str(out),
+           "--config", args.config, "--max-images", str(n), "--quiet"]  # fmt: skip
+    if args.checkpoint:
+        cmd += ["--checkpoint", args.checkpoint]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if res.returncode != 0:
+        raise SystemExit(f"c2f infer failed ({res.returncode}): {res.stderr[-2000:]}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu
+
+
+def images_main(args) -> None:
+    """The `--images` mode (module docstring)."""
+    if args.max_images < 2:
+        raise SystemExit(f"--max-images: expected an integer >= 2, got {args.max_images}")
+    with tempfile.TemporaryDirectory(prefix="c2f-infer-speed-") as tmp:
+        one = _timed_infer(args, 1, Path(tmp) / "one.json")
+        many = _timed_infer(args, args.max_images, Path(tmp) / "many.json")
+        with open(Path(tmp) / "many.json") as f:
+            n = len(json.load(f)["images"])
+    if n < 2:
+        raise SystemExit(f"--images: expected a dataset of >= 2 images, got {n} from {args.images}")
+    out = {"bench": "infer_speed_images", "machine": platform.machine(), "cpus": os.cpu_count(),
+           "date": time.strftime("%Y-%m-%d"), "images": n, "input": args.images,
+           "checkpoint": args.checkpoint or "shipped", "config": args.config,
+           "seconds_1": one[0], "seconds_n": many[0],
+           "s_per_image": (many[0] - one[0]) / (n - 1),
+           "cpu_s_per_image": (many[1] - one[1]) / (n - 1),
+           "s_per_image_with_start": many[0] / n}  # fmt: skip
+    print(json.dumps(out))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--smoke", action="store_true")
+    ap.add_argument("--images", help="a dataset: time c2f infer on its images instead")
+    ap.add_argument("--checkpoint", help="with --images: the model (default: the shipped one)")
+    ap.add_argument("--max-images", type=int, default=40, help="with --images: N (>= 2)")
+    ap.add_argument("--config", default=str(Path(__file__).resolve().parents[1] / "configs"
+                                            / "infer" / "fast.yaml"))  # fmt: skip
     args = ap.parse_args()
+    if args.images:
+        images_main(args)
+        return
     reps = 1 if args.smoke else args.repeats
     torch.set_num_threads(os.cpu_count() or 1)
     out = {"bench": "infer_speed", "machine": platform.machine(), "cpus": os.cpu_count(),

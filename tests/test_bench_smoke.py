@@ -155,6 +155,26 @@ def test_infer_speed_bench_smoke():
     assert out["flip_check_time_ratio"] == pytest.approx(ratio)
 
 
+@pytest.mark.slow(seconds=10)
+def test_infer_speed_images_mode_times_c2f_infer(tmp_path_factory, monkeypatch):
+    """`--images`: two `c2f infer` runs (1 and N images) of the run's tiny model on its toy
+    set; the per-image figures are their differences, as the docstring says."""
+    from testing.shared import tiny_model
+
+    m = tiny_model(tmp_path_factory)
+    monkeypatch.setenv("C2F_CACHE", str(m.cache))
+    out = _run("infer_speed.py", "--images", str(m.data), "--checkpoint", str(m.checkpoint),
+               "--max-images", "3")  # fmt: skip
+    _check(out, {"bench": str, "machine": str, "cpus": int, "date": DATE, "images": int,
+                 "seconds_1": POS, "seconds_n": POS, "s_per_image": NUM,
+                 "cpu_s_per_image": NUM, "s_per_image_with_start": POS})  # fmt: skip
+    assert out["bench"] == "infer_speed_images" and out["images"] == 3
+    assert out["checkpoint"] == str(m.checkpoint)
+    per = (out["seconds_n"] - out["seconds_1"]) / 2
+    assert out["s_per_image"] == pytest.approx(per)
+    assert out["s_per_image_with_start"] == pytest.approx(out["seconds_n"] / 3)
+
+
 @pytest.mark.slow
 def test_train_speed_bench_smoke():
     out = _run("train_speed.py")

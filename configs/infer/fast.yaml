@@ -14,8 +14,8 @@ coarse:
 refine:
   steps: 150
   milestones: [60, 110]
-  # patience 25 (not 50), second round and flip check 40 steps (not 60): 1.48 -> 1.10 s an
-  # image (40 ladder images, 2 idle cores, process start included), accuracy equal within
+  # patience 25 (not 50), second round and flip check 40 steps (not 60): 1.20 -> 0.80 s an
+  # image (bench/infer_speed.py --images, 40 ladder images, 2 idle cores), accuracy equal within
   # the method's noise on 2 x 40 ladders (docs/results.md, "Shorter refinement", session 16)
   patience: 25
 estimate:
