@@ -31,8 +31,6 @@ import math
 import os
 import platform
 import resource
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -48,6 +46,7 @@ from infer.refine import ImageScores, refine
 from posecore import pascal3d
 from posecore.cuboid import make_cuboid
 from posecore.pascal3d import Viewpoint
+from testing.benchtools import run_c2f
 from testing.features import smooth_vertex_features, synthetic_feature_map
 
 #: CPU seconds (time.process_time: all threads of this process) of the last median_time call
@@ -68,18 +67,18 @@ def median_time(fn, repeats: int) -> float:
 
 
 def _timed_infer(args, n: int, out: Path) -> tuple[float, float]:
-    """(wall s, CPU s of the child) of one `c2f infer` of the first n images of args.images."""
-    cmd = [sys.executable, "-m", "c2f", "infer", "--input", args.images, "--out", str(out),
-           "--config", args.config, "--max-images", str(n), "--quiet"]  # fmt: skip
+    """(wall s, CPU s of the child) of one `c2f infer` of the first n images of args.images
+    (testing.benchtools.run_c2f: run in the repository root, so the paths are made absolute)."""
+    cmd = ["infer", "--input", str(Path(args.images).resolve()), "--out", str(out),
+           "--config", str(Path(args.config).resolve()), "--max-images", str(n),
+           "--quiet"]  # fmt: skip
     if args.checkpoint:
-        cmd += ["--checkpoint", args.checkpoint]
+        cmd += ["--checkpoint", str(Path(args.checkpoint).resolve())]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    res = subprocess.run(cmd, capture_output=True, text=True)
+    run_c2f(*cmd)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if res.returncode != 0:
-        raise SystemExit(f"c2f infer failed ({res.returncode}): {res.stderr[-2000:]}")
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return wall, cpu
 

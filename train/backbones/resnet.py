@@ -20,9 +20,9 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 
 #: name -> (torchvision.models builder, its weights enum, channels at strides 8, 16, 32).
 #: torchvision is imported where a ResNet is built, not with this module: importing it pulls in
-#: torchvision.ops and with them torch._dynamo, 1.3 of the 5.6 s a `c2f train` or `c2f infer`
-#: process spent importing on this CPU (python -X importtime, 2026-12-25), and the default
-#: encoder (EfficientNet-Lite0) never needs it.
+#: torchvision.ops and with them torch._dynamo, about 3 of the 6 CPU-s a `c2f train` or
+#: `c2f infer` process spent importing on this CPU (2026-12-25, docs/performance.md), and the
+#: default encoder (EfficientNet-Lite0) never needs it.
 _BUILDERS = {
     "resnet18": ("resnet18", "ResNet18_Weights", (128, 256, 512)),
     "resnet50": ("resnet50", "ResNet50_Weights", (512, 1024, 2048)),
