@@ -112,7 +112,12 @@ class SynthConfig:
     name: str = option("c2f-synth", "dataset name written to dataset.json")
     resolution: tuple[int, int] = option((640, 480), "image width and height in pixels")
     samples: int = option(16, "Cycles samples per pixel of the RGB pass")
-    denoise: bool = option(False, "OIDN denoising of the RGB pass (about +2.3 s at 16 spp, VGA)")
+    denoise: bool | float = option(
+        False,
+        "OIDN denoising of the RGB pass (about +2.3 s at 16 spp, VGA): true, false, or the "
+        "share of scenes denoised (each scene drawn from a stream of its own, so the other "
+        "draws and the labels stay those of the same seed; the levels of a ladder share one)",
+    )
     categories: list[str] = option(["car"], "categories of target objects")
     layout: Literal["physical", "stress", "drop"] = option(
         "physical",
@@ -358,6 +363,8 @@ def validate(cfg: SynthConfig) -> None:
         raise ConfigError(
             f"principal_offset: expected a share in [0, 0.25], got {cfg.principal_offset}"
         )
+    if not isinstance(cfg.denoise, bool) and not 0.0 <= cfg.denoise <= 1.0:
+        raise ConfigError(f"denoise: expected true, false or a share in [0, 1], got {cfg.denoise}")
     for name in ("body_texture_p", "part_colors_p", "backdrop_p"):
         value = getattr(cfg, name)
         if value is not None and not 0.0 <= value <= 1.0:

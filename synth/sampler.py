@@ -63,6 +63,14 @@ def aspect_rng(seed: int, aspect: str, *index: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), zlib.crc32(aspect.encode()), *map(int, index)])
 
 
+def scene_denoised(denoise: bool | float, seed: int) -> bool:
+    """Whether the scene of this seed gets OIDN denoising: `denoise` true / false, or a share
+    drawn per scene from a stream of its own (so denoising a share changes no other draw)."""
+    if isinstance(denoise, bool):
+        return denoise
+    return bool(aspect_rng(seed, "denoise").random() < float(denoise))
+
+
 def camera_intrinsics(width: int, height: int, f: float, dx: float = 0.0, dy: float = 0.0):
     """K (3, 3) with square pixels, no skew, the principal point at the image centre
     ((W - 1) / 2, (H - 1) / 2, pixel-centre convention) moved by (dx, dy) pixels."""
@@ -533,7 +541,7 @@ def sample_scene(
         hdri_strength=float(rng.uniform(*cfg.world_strength)),
         hdri_rotation=float(rng.uniform(0, 2 * math.pi)), template=template.blend_path,
         surfaces={s: _random_material(rng) for s in template.surfaces}, samples=cfg.samples,
-        denoise=cfg.denoise, cycles_seed=int(rng.integers(2**31)),
+        denoise=scene_denoised(cfg.denoise, seed), cycles_seed=int(rng.integers(2**31)),
         truncation_margin=cfg.truncation_margin, textures=cfg.textures,
         max_tries=cfg.occlusion.max_tries, bins=dict(cfg.occlusion.bins), backdrop=backdrop,
         ladder=ladder, layout=cfg.layout, drop=_drop_spec(cfg),

@@ -173,6 +173,7 @@ ASPECTS = {
     "light_kelvin": ([2000.0, 3000.0], {"lights.*.color"}),
     "light_strength": ([2.0, 3.0], {"lights.*.power_w"}),
     "backdrops": ("builtin", {"backdrop"}),
+    "denoise": (0.5, {"denoise"}),
 }
 
 
@@ -205,6 +206,21 @@ def test_options_compose_and_each_keeps_its_own_draws():
     both = _specs(_cfg(**BASE, roll_deg=[5.0, 10.0], body_color="any", light_kelvin=[3e3, 4e3]))
     for a, b in zip(roll, both, strict=True):
         assert a.world_from_cam == b.world_from_cam and a.K == b.K
+
+
+def test_denoise_share_draws_each_scene_once_and_true_false_mean_every_scene():
+    """`denoise: 0.5` denoises about half the scenes, the same ones on every run; the share
+    grows monotonically (a scene denoised at 0.3 is denoised at 0.7: one uniform draw per
+    scene); true / false denoise all / none, as 1.0 / 0.0 do."""
+    scenes = range(40)
+    flags = {d: [s.denoise for s in _specs(_cfg(**BASE, denoise=d), scenes)]
+             for d in (False, 0.0, 0.3, 0.5, 0.7, 1.0, True)}  # fmt: skip
+    assert flags[False] == flags[0.0] == [False] * 40
+    assert flags[True] == flags[1.0] == [True] * 40
+    assert 12 <= sum(flags[0.5]) <= 28
+    assert flags[0.5] == [s.denoise for s in _specs(_cfg(**BASE, denoise=0.5), scenes)]
+    assert all(a <= b for a, b in zip(flags[0.3], flags[0.7], strict=True))
+    assert sum(flags[0.3]) < sum(flags[0.7])
 
 
 # ------------------------------------------------------------------ camera
@@ -444,6 +460,8 @@ def test_make_car_matches_make_instance_for_todays_variants():
         ({"backdrops": "/nonexistent/photos"}, "backdrops"),
         ({"backdrop_subset": "val"}, "backdrop_subset"),
         ({"backdrop_p": 2.0}, "backdrop_p"),
+        ({"denoise": 1.5}, "denoise"),
+        ({"denoise": -0.5}, "denoise"),
     ],
 )
 def test_bad_values_name_the_key(overrides, key):
