@@ -14,6 +14,7 @@ import argparse
 import dataclasses
 import importlib
 import sys
+import types
 import typing
 from pathlib import Path
 from typing import Any, Literal
@@ -54,6 +55,8 @@ def _type_text(tp: Any) -> str:
     if args and type(None) in args:
         rest = [a for a in args if a is not type(None)]
         return " \\| ".join(_type_text(a) for a in rest) + " \\| null"
+    if origin in (typing.Union, types.UnionType):
+        return " \\| ".join(_type_text(a) for a in args)
     return getattr(tp, "__name__", str(tp)).replace("Any", "any")
 
 
