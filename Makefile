@@ -14,12 +14,21 @@ STAMP := $(VENV)/.installed-stamp
 # status is dropped because third-party sources hold files for newer Pythons (torch's
 # py312_intrinsics.py) that no 3.11 compiles; pip skips them the same way.
 COMPILE := $(BIN)/python -m compileall -q -j 0
-SOURCES := c2f posecore infer train synth datasets testing bench
+SOURCES := c2f posecore infer train synth datasets testing bench tools
+
+# The install is uv's (uv_flags.py gives it pip's indexes, wheel folders and constraints): about
+# 3 s with uv's cache (~/.cache/uv) warm and 39 s cold, against 56 s for pip, which keeps no
+# wheel cache here (docs/performance.md, session 17). Where uv is not to be had or fails, pip
+# installs the same.
+INSTALL := '.[dev,synth]'
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev,synth]'
+	( $(BIN)/python -m pip install --quiet 'uv>=0.5,<1' && \
+	  $(BIN)/uv pip install --quiet --python $(BIN)/python $$($(BIN)/python tools/uv_flags.py) \
+	    -e $(INSTALL) ) || \
+	( $(BIN)/python -m pip install --quiet --upgrade pip && \
+	  $(BIN)/python -m pip install --quiet --no-compile -e $(INSTALL) )
 	$(COMPILE) $(VENV)/lib > /dev/null || true
 	touch $(STAMP)
 
