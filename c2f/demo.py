@@ -27,7 +27,7 @@ one category's budget): N x the training, test and val scenes and N x the traini
 docs/method.md, "Several categories"). The scenes keep 1-2 targets, of any of the categories,
 within TARGET_SIZE_RATIO of each other's bounding radius (presets written into DIR/presets:
 demo_train / demo_test plus `target_size_ratio`); the report adds acc @ pi/6 per category and
-level (`c2f eval --split test_LK` per level). The expected cost is printed at the start
+level (metrics.json's per_level[L].per_category: one `c2f eval`). The expected cost is printed at the start
 (expected_minutes). One category (the default, car) runs exactly as before.
 
 Exit codes (docs/design.md, "Command line"): 0 done; 2 bad input (a bad option, an --out that
@@ -341,16 +341,12 @@ def _run(args: argparse.Namespace, stages: Stages) -> None:
                "--quiet")], plan)  # fmt: skip
     keep_first_overlays(viz, plan["viz"])
     metrics = out / "metrics.json"
-    eval_cmds = [_c2f("eval", "--pred", str(pred), "--gt", str(test_data), "--out", str(metrics))]
-    # Several categories: one evaluation per level split too, whose per_category is the
-    # categories' figures at that level (each test split holds one level).
-    by_level = {lv: out / f"metrics_L{lv}.json" for lv in LEVELS} if len(names) > 1 else {}
-    for lv, path in by_level.items():
-        eval_cmds.append(_c2f("eval", "--pred", str(pred), "--gt", str(test_data),
-                              "--split", f"test_L{lv}", "--out", str(path)))  # fmt: skip
-    stages.run("eval", eval_cmds, plan)
+    # One evaluation: with several categories its per_level entries hold each category's
+    # figures at that level too (per_category), which the report's per-category table shows.
+    stages.run("eval", [_c2f("eval", "--pred", str(pred), "--gt", str(test_data),
+                             "--out", str(metrics))], plan)  # fmt: skip
     _overlays(ckpt, test_data, viz, plan)
-    write_report(out, metrics, stages, viz, time.perf_counter() - t_start, names, by_level)
+    write_report(out, metrics, stages, viz, time.perf_counter() - t_start, names)
     print(f"[demo] report: {out / 'report.md'}")
 
 
@@ -460,10 +456,11 @@ def _overlays(ckpt: Path, test_data: Path, viz: Path, plan: dict) -> None:
             raise StageError("overlays", cmd)
 
 
-def per_category_table(metrics: dict, by_level: dict[int, dict], names: list[str]) -> list[str]:
+def per_category_table(metrics: dict, names: list[str]) -> list[str]:
     """Markdown lines: a row per category, acc @ pi/6 and the targets' count n at each level
-    (the per_category of `c2f eval --split test_LK`) and over all levels (metrics.json's);
-    "-" where the category had no target."""
+    (metrics.json's per_level[L].per_category) and over all levels (its per_category); "-"
+    where the category had no target."""
+    by_level = {lv: metrics.get("per_level", {}).get(str(lv), {}) for lv in LEVELS}
 
     def cell(m: dict) -> str:
         s = m.get("per_category", {}).get(c)
@@ -487,10 +484,8 @@ def write_report(
     viz: Path,
     wall: float,
     names: list[str] | None = None,
-    by_level: dict[int, Path] | None = None,
 ) -> None:
-    """DIR/report.md. names: the categories; by_level (several categories): each level's
-    metrics file, for the per-category table."""
+    """DIR/report.md. names: the categories (several: a per-category table by level)."""
     m = json.loads(metrics_path.read_text())
     table = metrics_path.with_suffix(".md").read_text()
     recipe = Path(TRAIN_CONFIG).name
@@ -507,10 +502,9 @@ def write_report(
         "",
         table,
     ]
-    if names and by_level:
-        levels = {lv: json.loads(p.read_text()) for lv, p in by_level.items()}
+    if names and len(names) > 1:
         lines += ["## Per category: acc @ pi/6 (n targets) per occlusion level", "",
-                  *per_category_table(m, levels, names), ""]  # fmt: skip
+                  *per_category_table(m, names), ""]  # fmt: skip
     if (metrics_path.with_suffix(".png")).is_file():
         lines += ["![accuracy vs occlusion level](metrics.png)", ""]
     l0 = m.get("per_level", {}).get("0", {}).get("acc_pi6")

@@ -251,7 +251,13 @@ def evaluate(
     }
     for lvl in sorted({m.level for m in matched if m.level is not None}):
         sub = [m for m in matched if m.level == lvl]
-        result["per_level"][str(lvl)] = group(sub, {m.category for m in sub}, lvl)
+        at_level = {m.category for m in sub}
+        s = group(sub, at_level, lvl)
+        if len(cats) > 1:  # several categories: each one's figures at this level too
+            s["per_category"] = {
+                c: group([m for m in sub if m.category == c], {c}, lvl) for c in sorted(at_level)
+            }
+        result["per_level"][str(lvl)] = s
     ladder = ladder_curve(matched, ladder_levels)
     if ladder is not None:
         result["ladder"] = ladder

@@ -90,11 +90,22 @@ def test_tiny_demo_end_to_end(tmp_path):
     cat_rows = {r.split("|")[1].strip(): [c.strip() for c in r.strip("|").split("|")[1:]]
                 for r in section.split("\n\n")[1].splitlines()[2:]}  # fmt: skip
     assert set(cat_rows) == {"car", "bottle"}, section[:600]
+    # Each level's per_category is what an evaluation of that level's split alone gives
+    # (each test split holds one level; infer.evaluate in-process, as `c2f eval --split`), but
+    # for the mAP, which per level follows the per-level rule (infer/evaluate.py's docstring).
+    from infer.evaluate import evaluate
+
+    def but_map(per_category: dict) -> dict:
+        return {c: {k: v for k, v in s.items() if not k.startswith("map")}
+                for c, s in per_category.items()}  # fmt: skip
+
     for lv in demo.LEVELS:
-        m_lv = json.loads((out / f"metrics_L{lv}.json").read_text())
-        assert sum(s["n"] for s in m_lv["per_category"].values()) == targets[lv]
+        m_lv = metrics["per_level"][str(lv)]["per_category"]
+        assert sum(s["n"] for s in m_lv.values()) == targets[lv]
+        alone = evaluate(out / "predictions.json", out / "data_test", split=f"test_L{lv}")
+        assert but_map(m_lv) == but_map(alone["per_category"]), lv
         for c, cells in cat_rows.items():
-            s = m_lv["per_category"].get(c)
+            s = m_lv.get(c)
             want = "-" if not s else f"{s['acc_pi6']:.3f} ({s['n']})"
             assert cells[lv] == want, (c, lv, cells)
     for c, cells in cat_rows.items():
@@ -338,10 +349,10 @@ def test_several_categories_render_from_ratio_presets_and_evaluate_each_level(
     assert [c[c.index("--scenes") + 1] for c in synth] == ["320", "24", "16"]
     train = next(c for c in cmds if c[0] == "train")
     assert train[train.index("--max-steps") + 1] == "3000"
+    # one evaluation: its per_level entries carry each category's figures (no --split runs)
     evals = [c for c in cmds if c[0] == "eval"]
-    assert [c[c.index("--out") + 1] for c in evals] == ["D/metrics.json"] + [
-        f"D/metrics_L{lv}.json" for lv in demo.LEVELS]  # fmt: skip
-    assert [c[c.index("--split") + 1] for c in evals[1:]] == [f"test_L{lv}" for lv in demo.LEVELS]
+    assert evals == [["eval", "--pred", "D/predictions.json", "--gt", "D/data_test", "--out",
+                      "D/metrics.json"]]  # fmt: skip
     # each preset is the demo's with the ratio appended: the same config otherwise
     for name in ("demo_train.yaml", "demo_test.yaml"):
         got = yaml.safe_load((tmp_path / "d" / "presets" / name).read_text())
@@ -366,8 +377,9 @@ def test_the_per_category_table_gives_each_levels_figure_and_dashes_where_none()
     def m(**cats):
         return {"per_category": {c: {"acc_pi6": a, "n": n} for c, (a, n) in cats.items()}}
 
-    levels = {0: m(car=(0.5, 2), bottle=(1.0, 1)), 1: m(car=(0.25, 4)), 2: m(), 3: m()}
-    lines = demo.per_category_table(m(car=(0.375, 8), bottle=(1.0, 1)), levels, ["car", "bottle"])
+    levels = {"0": m(car=(0.5, 2), bottle=(1.0, 1)), "1": m(car=(0.25, 4)), "2": m()}  # no L3
+    metrics = {**m(car=(0.375, 8), bottle=(1.0, 1)), "per_level": levels}
+    lines = demo.per_category_table(metrics, ["car", "bottle"])
     assert lines == [
         "| category | L0 | L1 | L2 | L3 | all |",
         "| --- | --- | --- | --- | --- | --- |",
