@@ -44,6 +44,7 @@ sys.path.insert(0, str(ROOT))
 from testing.benchtools import (  # noqa: E402
     check_checkpoint_and_out,
     run_c2f,
+    run_eval,
     smoke_checkpoint,
 )
 
@@ -91,8 +92,7 @@ def score(data: Path, out: Path, checkpoint: str, args) -> dict:
     run_c2f("infer", "--checkpoint", checkpoint, "--input", str(data), "--out", str(pred),
             "--config", str(args.infer_config), "--quiet")  # fmt: skip
     seconds = time.perf_counter() - t0
-    run_c2f("eval", "--pred", str(pred), "--gt", str(data), "--out", str(metrics))
-    result = figures(json.loads(metrics.read_text()), json.loads(pred.read_text()))
+    result = figures(run_eval(pred, data, metrics), json.loads(pred.read_text()))
     result["infer_seconds"] = seconds
     return result
 

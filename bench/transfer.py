@@ -35,6 +35,7 @@ sys.path.insert(0, str(ROOT))
 from testing.benchtools import (  # noqa: E402
     check_checkpoint_and_out,
     run_c2f,
+    run_eval,
     smoke_checkpoint,
 )
 
@@ -74,8 +75,7 @@ def score(name: str, data: Path, out: Path, args) -> dict:
     run_c2f("infer", "--checkpoint", args.checkpoint, "--input", str(data), "--out", str(pred),
             "--config", args.infer_config, "--quiet")  # fmt: skip
     seconds = time.perf_counter() - t0
-    run_c2f("eval", "--pred", str(pred), "--gt", str(data), "--out", str(metrics))
-    m = json.loads(metrics.read_text())
+    m = run_eval(pred, data, metrics)
     images = json.loads(pred.read_text())["images"]
     estimates = sum(len(im["objects"]) for im in images)
     targets = m["overall"]["n"]
