@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 from synth.config import load_config
-from synth.pipeline import run, silence_stdout
+from synth.pipeline import run, run_splits, silence_stdout
 
 
 def _bare_worker(args):
@@ -90,14 +90,16 @@ def ladder_phase(base: dict, n: int, workers: int, tmp: Path) -> dict:
         out[f"{layout}_kept_share"] = s.rendered / n
         out[f"{layout}_first_try_share"] = s.first_attempt / n
         out[f"{layout}_dropped_at_level"] = s.dropped_at_level
+    # The four single-level splits as `c2f synth --occlusion-level 0,1,2,3 --split l{level}`
+    # renders them: one call, one pool of workers (the files of four calls, one per level;
+    # before session 17 the bench made four calls, each paying the workers' start)
     t0 = time.perf_counter()
-    singles = 0
-    for level in ("0", "1", "2", "3"):
-        cfg = load_config(None, {**base, "layout": "physical", "occlusion.level": level})
-        s = run(cfg, tmp / "singles", n, 0, workers, split=f"l{level}", progress=False)
-        singles += s.rendered
+    jobs = [(f"l{level}", load_config(None, {**base, "layout": "physical",
+                                             "occlusion.level": level}))
+            for level in ("0", "1", "2", "3")]  # fmt: skip
+    singles = run_splits(jobs, tmp / "singles", n, 0, workers, progress=False)
     out["independent_wall_s"] = time.perf_counter() - t0
-    out["independent_scenes"] = singles
+    out["independent_scenes"] = sum(s.rendered for s in singles.values())
     out["ladder_over_independent"] = out["physical_ladder_wall_s"] / out["independent_wall_s"]
     return out
 
