@@ -28,6 +28,7 @@ import torch.nn.functional as F
 
 from infer.config import CoarseConfig, GridConfig, Objective
 from infer.grid import PoseCache
+from infer.refine import clutter_score_map
 from posecore import pascal3d
 from posecore.pascal3d import Viewpoint
 
@@ -122,7 +123,7 @@ class GridScorer:
         explained: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Scores (R, D, L), on the feature map's device, for feature_map (C, H, W),
-        vertex_features (V, C), clutter (C,):
+        vertex_features (V, C), clutter (C,) or (K, C) (infer.refine.clutter_score_map):
         per hypothesis the mean margin over clutter of its visible vertices ("margin"), or
         that times its silhouette's fraction of the map ("evidence"); the objective is the
         configured one (CoarseConfig.objective), there is no default here.
@@ -139,7 +140,7 @@ class GridScorer:
         if dev != self.device:
             self.to(dev)
         f = feature_map.reshape(C, H * W).float()
-        margins = vertex_features.to(dev).float() @ f - (clutter.to(dev).float() @ f)[None, :]
+        margins = vertex_features.to(dev).float() @ f - clutter_score_map(clutter.float(), f)[None]
         if explained is not None:
             margins = margins * (~explained.to(dev).reshape(1, H * W)).float()
         p = self.pad

@@ -5,7 +5,7 @@
     refine    the fine stage's optimiser (infer.refine)
     estimate  rounds, duplicates, multi-object reasoning and confidence (infer.estimate)
 
-plus the top-level keys image_size, image_scale, cache_dir, calibration and autocast
+plus the top-level keys image_size, image_scale, cache_dir, calibration, clutter and autocast
 (infer.predictor). No
 section nests another: a function that needs several takes them separately or the whole
 InferConfig. Presets are YAML files (configs/infer/*.yaml) read by `load_infer_config` through
@@ -360,6 +360,13 @@ class InferConfig:
         "<stem>.calibration.json when it exists, else none; a path; null: none (no "
         "probabilities, nothing dropped by estimate.min_probability)",
     )
+    clutter: Literal["mean", "bank"] = _f(
+        "mean",
+        "the background (clutter) score of a pixel feature f: 'mean', f . b with b the "
+        "normalised mean of the checkpoint's clutter queue (the paper's rule); 'bank', the best "
+        "match over the queue's features, max_k f . b_k (as the training loss compares each "
+        "vertex with every one of them)",
+    )
     autocast: Autocast = _f(
         "none",
         "mixed precision of the backbone's forward pass: 'none' (float32), or 'bf16' (bfloat16 "
@@ -373,7 +380,8 @@ class InferConfig:
         for key, cls in sections.items():
             value = getattr(self, key)
             _require(isinstance(value, cls), key, f"a {cls.__name__}", value)
-        for key in ("image_size", "image_scale", "cache_dir", "calibration", "autocast"):
+        top_level = ("image_size", "image_scale", "cache_dir", "calibration", "clutter", "autocast")
+        for key in top_level:
             hint = _hints(InferConfig)[key]
             object.__setattr__(self, key, coerce(getattr(self, key), hint, key))
         if self.image_size is not None:

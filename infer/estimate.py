@@ -41,8 +41,9 @@ from posecore.diff import transform_points
 @dataclass
 class CategoryModel:
     """What the estimator needs of one category: its cuboid, vertex features (V, C) and the
-    clutter mean (C,); coarse caches and scorers are made on demand per grid, camera shape and
-    map size, kept in memory and (when cache_dir is set) on disk. The vertex features' device
+    clutter model, its mean (C,) or its bank (K, C) (InferConfig.clutter); coarse caches and
+    scorers are made on demand per grid, camera shape and map size, kept in memory and (when
+    cache_dir is set) on disk. The vertex features' device
     is the model's: caches are built and scorers kept there."""
 
     name: str

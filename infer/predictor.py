@@ -63,6 +63,19 @@ class Prepared:
     seconds: float
 
 
+def clutter_model(mesh, rule: str) -> torch.Tensor:
+    """The clutter model of a checkpoint's neural mesh (train.memory.NeuralMesh) for
+    InferConfig.clutter: 'mean' its normalised queue mean (C,), 'bank' the queue's filled rows
+    (K, C) (a queue not yet full holds zero rows, which are no background feature)."""
+    if rule == "mean":
+        return mesh.clutter_mean.detach().float()
+    bank = mesh.clutter.detach().float()
+    filled = bank.norm(dim=1) > 0
+    if not bool(filled.any()):
+        raise ValueError(f"clutter: 'bank' needs background features; {mesh!r} holds none")
+    return bank[filled]
+
+
 class Predictor:
     """Loads a checkpoint once; `predict(rgb, K)` returns the estimates of one image."""
 
@@ -86,7 +99,7 @@ class Predictor:
             self.models.append(
                 CategoryModel(
                     name, nm.cuboid(), nm.vertex_features.detach().float(),
-                    nm.clutter_mean.detach().float(), cache_dir,
+                    clutter_model(nm, self.config.clutter), cache_dir,
                 )
             )  # fmt: skip
         self._host_models: list[CategoryModel] | None = None

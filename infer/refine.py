@@ -58,14 +58,24 @@ class ImageScores:
     def compute(
         cls, feature_map: torch.Tensor, vertex_features: torch.Tensor, clutter: torch.Tensor
     ) -> ImageScores:
-        """From a feature map (C, H, W), vertex features (V, C) and the clutter mean (C,), on
-        the feature map's device."""
+        """From a feature map (C, H, W), vertex features (V, C) and the clutter model: its mean
+        (C,) or its bank (K, C) (clutter_score_map), on the feature map's device."""
         C, H, W = feature_map.shape
         check_tensor(vertex_features, "vertex_features", (None, C))
-        check_tensor(clutter, "clutter", (C,))
+        check_tensor(clutter, "clutter", (C,) if clutter.dim() == 1 else (None, C))
         f = feature_map.reshape(C, H * W)
         vf = vertex_features.to(f.device, f.dtype)
-        return cls(vf @ f, clutter.to(f.device, f.dtype) @ f, (H, W))
+        return cls(vf @ f, clutter_score_map(clutter, f), (H, W))
+
+
+def clutter_score_map(clutter: torch.Tensor, f: torch.Tensor) -> torch.Tensor:
+    """(N,) the clutter score of N pixel features f (C, N), in f's dtype and device: b . f for
+    the clutter mean b (C,), or the best match over a bank of clutter features (K, C),
+    max_k b_k . f (InferConfig.clutter: a pixel counts as object only where a vertex feature
+    beats every background feature of training, as the contrastive loss asks, not just their
+    mean)."""
+    c = clutter.to(f.device, f.dtype)
+    return c @ f if c.dim() == 1 else (c @ f).amax(0)
 
 
 @dataclass(frozen=True)
