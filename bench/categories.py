@@ -59,9 +59,10 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 import train_quality  # noqa: E402  (bench/train_quality.py: the budget's probe)
 
+from infer.evaluate import evaluate_to  # noqa: E402
 from posecore import records  # noqa: E402
 from posecore.pascal3d import PASCAL3D_CATEGORIES  # noqa: E402
-from testing.benchtools import run_c2f, run_eval  # noqa: E402
+from testing.benchtools import run_c2f  # noqa: E402
 
 PRESET = ROOT / "configs" / "synth" / "categories.yaml"
 LEVELS = (0, 1, 2, 3)
@@ -145,7 +146,7 @@ def predict(data: Path, folder: Path, args) -> tuple[Path, float]:
 
 
 def evaluate(pred: Path, data: Path, metrics: Path) -> dict:
-    return run_eval(pred, data, metrics)
+    return evaluate_to(pred, data, metrics)
 
 
 def levels_of(metrics: dict, category: str) -> dict:

@@ -41,10 +41,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from infer.evaluate import evaluate_to  # noqa: E402
 from testing.benchtools import (  # noqa: E402
     check_checkpoint_and_out,
     run_c2f,
-    run_eval,
     smoke_checkpoint,
 )
 
@@ -92,7 +92,7 @@ def score(data: Path, out: Path, checkpoint: str, args) -> dict:
     run_c2f("infer", "--checkpoint", checkpoint, "--input", str(data), "--out", str(pred),
             "--config", str(args.infer_config), "--quiet")  # fmt: skip
     seconds = time.perf_counter() - t0
-    result = figures(run_eval(pred, data, metrics), json.loads(pred.read_text()))
+    result = figures(evaluate_to(pred, data, metrics), json.loads(pred.read_text()))
     result["infer_seconds"] = seconds
     return result
 

@@ -32,10 +32,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from infer.evaluate import evaluate_to  # noqa: E402
 from testing.benchtools import (  # noqa: E402
     check_checkpoint_and_out,
     run_c2f,
-    run_eval,
     smoke_checkpoint,
 )
 
@@ -75,7 +75,7 @@ def score(name: str, data: Path, out: Path, args) -> dict:
     run_c2f("infer", "--checkpoint", args.checkpoint, "--input", str(data), "--out", str(pred),
             "--config", args.infer_config, "--quiet")  # fmt: skip
     seconds = time.perf_counter() - t0
-    m = run_eval(pred, data, metrics)
+    m = evaluate_to(pred, data, metrics)
     images = json.loads(pred.read_text())["images"]
     estimates = sum(len(im["objects"]) for im in images)
     targets = m["overall"]["n"]

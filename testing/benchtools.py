@@ -1,11 +1,8 @@
-"""What the bench scripts that drive the `c2f` commands share: running a command, scoring
-predictions, and the seconds-sized model of their --smoke modes."""
+"""What the bench scripts that drive the `c2f` commands share: running a command, and the
+seconds-sized model of their --smoke modes."""
 
 from __future__ import annotations
 
-import contextlib
-import io
-import json
 import subprocess
 import sys
 from pathlib import Path
@@ -13,7 +10,7 @@ from pathlib import Path
 from testing.presets import REPO_ROOT, TINY_TRAIN
 from testing.toydata import write_toy_dataset
 
-__all__ = ["check_checkpoint_and_out", "run_c2f", "run_eval", "smoke_checkpoint"]
+__all__ = ["check_checkpoint_and_out", "run_c2f", "smoke_checkpoint"]
 
 
 def run_c2f(*args: str) -> None:
@@ -23,21 +20,6 @@ def run_c2f(*args: str) -> None:
                          text=True)  # fmt: skip
     if out.returncode != 0:
         raise SystemExit(f"c2f {args[0]} failed ({out.returncode}):\n{out.stderr[-4000:]}")
-
-
-def run_eval(pred: Path, data: Path, metrics: Path) -> dict:
-    """`c2f eval --pred PRED --gt DATA --out METRICS` run in this process (infer.evaluate.main,
-    the command's own code: the files are the same, without the Python start and imports of a
-    process, about 1.5 CPU-s a call) and its metrics dict. The table it prints is dropped (a
-    bench's stdout holds its one JSON line); SystemExit as run_c2f when it fails."""
-    from infer.evaluate import main
-
-    printed, errors = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(printed), contextlib.redirect_stderr(errors):
-        code = main(["--pred", str(pred), "--gt", str(data), "--out", str(metrics)])
-    if code != 0:
-        raise SystemExit(f"c2f eval failed ({code}):\n{errors.getvalue()[-4000:]}")
-    return json.loads(Path(metrics).read_text())
 
 
 def check_checkpoint_and_out(checkpoint: str | None, out: str | None) -> str | None:
