@@ -123,7 +123,7 @@ class GridScorer:
         explained: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Scores (R, D, L), on the feature map's device, for feature_map (C, H, W),
-        vertex_features (V, C), clutter (C,) or (K, C) (infer.refine.clutter_score_map):
+        vertex_features (V, C), clutter (C,):
         per hypothesis the mean margin over clutter of its visible vertices ("margin"), or
         that times its silhouette's fraction of the map ("evidence"); the objective is the
         configured one (CoarseConfig.objective), there is no default here.

@@ -5,7 +5,7 @@
     refine    the fine stage's optimiser (infer.refine)
     estimate  rounds, duplicates, multi-object reasoning and confidence (infer.estimate)
 
-plus the top-level keys image_size, image_scale, cache_dir, calibration, clutter and autocast
+plus the top-level keys image_size, image_scale, cache_dir, calibration and autocast
 (infer.predictor). No
 section nests another: a function that needs several takes them separately or the whole
 InferConfig. Presets are YAML files (configs/infer/*.yaml) read by `load_infer_config` through
@@ -222,6 +222,20 @@ class RefineConfig:
         "milestone (at the initial lr Adam oscillates), and every milestone restarts the count",
     )
 
+    clutter: Literal["mean", "bank"] = _f(
+        "mean",
+        "the background model of the loss: 'mean', f . b with b the normalised mean of the "
+        "checkpoint's clutter queue (the paper's rule); 'bank', T log(w sum_k exp(f . b_k / T)) "
+        "over the queue's features (the training loss's background term, T its temperature, "
+        "w clutter_weight), high wherever f resembles any background feature of training. "
+        "Proposals, the pixel competition and the confidence keep the mean",
+    )
+    clutter_weight: float = _f(
+        5e-4,
+        "with clutter 'bank': each queue feature's weight w (the training loss gives 0.005 "
+        "to each of its 2560; lower weakens the background)",
+    )
+
     def __post_init__(self) -> None:
         _check_types(self, "refine")
         _require(self.steps >= 1, "refine.steps", "an integer >= 1", self.steps)
@@ -234,6 +248,8 @@ class RefineConfig:
         _require(self.gamma > 0, "refine.gamma", "a number > 0", self.gamma)
         _require(self.tol >= 0, "refine.tol", "a number >= 0", self.tol)
         _require(self.patience >= 1, "refine.patience", "an integer >= 1", self.patience)
+        w = self.clutter_weight
+        _require(math.isfinite(w) and w > 0, "refine.clutter_weight", "a number > 0", w)
 
 
 @dataclass(frozen=True)
@@ -360,13 +376,6 @@ class InferConfig:
         "<stem>.calibration.json when it exists, else none; a path; null: none (no "
         "probabilities, nothing dropped by estimate.min_probability)",
     )
-    clutter: Literal["mean", "bank"] = _f(
-        "mean",
-        "the background (clutter) score of a pixel feature f: 'mean', f . b with b the "
-        "normalised mean of the checkpoint's clutter queue (the paper's rule); 'bank', the best "
-        "match over the queue's features, max_k f . b_k (as the training loss compares each "
-        "vertex with every one of them)",
-    )
     autocast: Autocast = _f(
         "none",
         "mixed precision of the backbone's forward pass: 'none' (float32), or 'bf16' (bfloat16 "
@@ -380,8 +389,7 @@ class InferConfig:
         for key, cls in sections.items():
             value = getattr(self, key)
             _require(isinstance(value, cls), key, f"a {cls.__name__}", value)
-        top_level = ("image_size", "image_scale", "cache_dir", "calibration", "clutter", "autocast")
-        for key in top_level:
+        for key in ("image_size", "image_scale", "cache_dir", "calibration", "autocast"):
             hint = _hints(InferConfig)[key]
             object.__setattr__(self, key, coerce(getattr(self, key), hint, key))
         if self.image_size is not None:

@@ -32,7 +32,7 @@ import torch
 from infer.coarse import GridScorer, Proposal, propose
 from infer.config import ConfidenceRule, GridConfig, InferConfig, RefineConfig
 from infer.grid import PoseCache, build_cache, fov_bucket
-from infer.refine import ImageScores, object_scores, refine
+from infer.refine import ClutterBank, ImageScores, object_scores, refine
 from posecore.conventions import HALF_TURN_Z
 from posecore.cuboid import CuboidMesh
 from posecore.diff import transform_points
@@ -41,7 +41,7 @@ from posecore.diff import transform_points
 @dataclass
 class CategoryModel:
     """What the estimator needs of one category: its cuboid, vertex features (V, C) and the
-    clutter model, its mean (C,) or its bank (K, C) (InferConfig.clutter); coarse caches and
+    clutter mean (C,) (and for the fine stage, optionally the clutter bank); coarse caches and
     scorers are made on demand per grid, camera shape and map size, kept in memory and (when
     cache_dir is set) on disk. The vertex features' device
     is the model's: caches are built and scorers kept there."""
@@ -51,6 +51,8 @@ class CategoryModel:
     vertex_features: torch.Tensor
     clutter: torch.Tensor
     cache_dir: Path | None = None
+    #: the fine stage's background model when RefineConfig.clutter is 'bank' (else None)
+    clutter_bank: ClutterBank | None = None
     _caches: dict = field(default_factory=dict, repr=False)
     _scorers: dict = field(default_factory=dict, repr=False)
 
@@ -367,7 +369,8 @@ def estimate(
     dev = feature_map.device
     Kt = torch.as_tensor(K, dtype=feature_map.dtype, device=dev)
     scores = {
-        m.name: ImageScores.compute(feature_map, m.vertex_features, m.clutter) for m in models
+        m.name: ImageScores.compute(feature_map, m.vertex_features, m.clutter, m.clutter_bank)
+        for m in models
     }
     found: list[_Hypothesis] = []
     n_made = 0

@@ -38,8 +38,9 @@ import torch
 
 from infer.calibration import load_calibration
 from infer.coarse import propose_at
-from infer.config import InferConfig
+from infer.config import InferConfig, RefineConfig
 from infer.estimate import NULL_TRACE, CategoryModel, Estimate, NullTrace, Trace, estimate
+from infer.refine import ClutterBank
 from posecore import imageops
 from posecore.camera import check_camera
 from posecore.imageops import LabelledImage
@@ -63,17 +64,17 @@ class Prepared:
     seconds: float
 
 
-def clutter_model(mesh, rule: str) -> torch.Tensor:
-    """The clutter model of a checkpoint's neural mesh (train.memory.NeuralMesh) for
-    InferConfig.clutter: 'mean' its normalised queue mean (C,), 'bank' the queue's filled rows
-    (K, C) (a queue not yet full holds zero rows, which are no background feature)."""
-    if rule == "mean":
-        return mesh.clutter_mean.detach().float()
+def clutter_bank(mesh, refine: RefineConfig, temperature: float) -> ClutterBank | None:
+    """The fine stage's clutter bank of a checkpoint's neural mesh (train.memory.NeuralMesh)
+    when refine.clutter is 'bank' (None for 'mean'): the queue's filled rows (a queue not yet
+    full holds zero rows, which are no background feature), the training's temperature."""
+    if refine.clutter == "mean":
+        return None
     bank = mesh.clutter.detach().float()
     filled = bank.norm(dim=1) > 0
     if not bool(filled.any()):
-        raise ValueError(f"clutter: 'bank' needs background features; {mesh!r} holds none")
-    return bank[filled]
+        raise ValueError("refine.clutter: 'bank' needs the checkpoint's clutter queue; it is empty")
+    return ClutterBank(bank[filled], float(temperature), float(refine.clutter_weight))
 
 
 class Predictor:
@@ -99,7 +100,8 @@ class Predictor:
             self.models.append(
                 CategoryModel(
                     name, nm.cuboid(), nm.vertex_features.detach().float(),
-                    clutter_model(nm, self.config.clutter), cache_dir,
+                    nm.clutter_mean.detach().float(), cache_dir,
+                    clutter_bank(nm, self.config.refine, self.train_config.loss.temperature),
                 )
             )  # fmt: skip
         self._host_models: list[CategoryModel] | None = None
@@ -196,7 +198,13 @@ class Predictor:
             return prep, self.models
         if self._host_models is None:
             self._host_models = [
-                CategoryModel(m.name, m.mesh, m.vertex_features.cpu(), m.clutter.cpu())
+                CategoryModel(
+                    m.name,
+                    m.mesh,
+                    m.vertex_features.cpu(),
+                    m.clutter.cpu(),
+                    clutter_bank=None if m.clutter_bank is None else m.clutter_bank.to("cpu"),
+                )  # fmt: skip
                 for m in self.models
             ]
         return replace(prep, feature_map=prep.feature_map.cpu()), self._host_models

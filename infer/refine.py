@@ -16,6 +16,7 @@ loss history and the early-stop total together) is all the loop waits for.
 from __future__ import annotations
 
 import contextlib
+import math
 from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -47,35 +48,78 @@ class ImageScores:
     """Per-image dot products, computed once and shared by every step and hypothesis.
 
     vertex_scores: (V, H * W) f(p) . C_v for every vertex feature and pixel; clutter_score:
-    (H * W,) f(p) . b; size: (H, W).
+    (H * W,) f(p) . b, the clutter mean's (proposals' masks, pixel competition, confidence);
+    refine_clutter_score: (H * W,) the clutter score of the fine stage's loss, None: the same
+    clutter_score (RefineConfig.clutter); size: (H, W).
     """
 
     vertex_scores: torch.Tensor
     clutter_score: torch.Tensor
     size: tuple[int, int]
+    refine_clutter_score: torch.Tensor | None = None
 
     @classmethod
     def compute(
-        cls, feature_map: torch.Tensor, vertex_features: torch.Tensor, clutter: torch.Tensor
+        cls,
+        feature_map: torch.Tensor,
+        vertex_features: torch.Tensor,
+        clutter: torch.Tensor,
+        bank: ClutterBank | None = None,
     ) -> ImageScores:
-        """From a feature map (C, H, W), vertex features (V, C) and the clutter model: its mean
-        (C,) or its bank (K, C) (clutter_score_map), on the feature map's device."""
+        """From a feature map (C, H, W), vertex features (V, C), the clutter mean (C,) and,
+        for the fine stage's loss, optionally the clutter bank (ClutterBank), on the feature
+        map's device."""
         C, H, W = feature_map.shape
         check_tensor(vertex_features, "vertex_features", (None, C))
-        check_tensor(clutter, "clutter", (C,) if clutter.dim() == 1 else (None, C))
+        check_tensor(clutter, "clutter", (C,))
         f = feature_map.reshape(C, H * W)
         vf = vertex_features.to(f.device, f.dtype)
-        return cls(vf @ f, clutter_score_map(clutter, f), (H, W))
+        refine = None if bank is None else bank.score_map(f)
+        return cls(vf @ f, clutter_score_map(clutter, f), (H, W), refine)
+
+    @property
+    def loss_clutter_score(self) -> torch.Tensor:
+        """(H * W,) the clutter score the fine stage's loss compares the object with."""
+        return (
+            self.clutter_score if self.refine_clutter_score is None else self.refine_clutter_score
+        )
 
 
 def clutter_score_map(clutter: torch.Tensor, f: torch.Tensor) -> torch.Tensor:
-    """(N,) the clutter score of N pixel features f (C, N), in f's dtype and device: b . f for
-    the clutter mean b (C,), or the best match over a bank of clutter features (K, C),
-    max_k b_k . f (InferConfig.clutter: a pixel counts as object only where a vertex feature
-    beats every background feature of training, as the contrastive loss asks, not just their
-    mean)."""
-    c = clutter.to(f.device, f.dtype)
-    return c @ f if c.dim() == 1 else (c @ f).amax(0)
+    """(N,) b . f: the clutter mean b (C,) against N pixel features f (C, N), in f's dtype and
+    device."""
+    return clutter.to(f.device, f.dtype) @ f
+
+
+@dataclass(frozen=True)
+class ClutterBank:
+    """The clutter queue of training as the fine stage's background model
+    (RefineConfig.clutter = 'bank'): a pixel feature f scores
+
+        T * log(w * sum_k exp(f . b_k / T))
+
+    over the queue's features b_k (K, C): the background term of the training's contrastive
+    loss (each clutter logit f . b_k / T + log w, train/loss.py) in dot-product units, which
+    the object score f . C_v is compared with. Unlike the mean's f . b, it is high wherever f
+    resembles any background feature of training, so that occluders and background claimed
+    by a hypothesis do not pay off as object pixels (docs/results.md, "Clutter model").
+
+    features (K, C) unit rows; temperature T (the checkpoint's loss.temperature); weight w
+    (RefineConfig.clutter_weight; the training's loss.clutter_weight is 0.005).
+    """
+
+    features: torch.Tensor
+    temperature: float
+    weight: float
+
+    def score_map(self, f: torch.Tensor) -> torch.Tensor:
+        """(N,) the bank's score of N pixel features f (C, N), in f's dtype and device."""
+        b = self.features.to(f.device, f.dtype)
+        t = self.temperature
+        return t * torch.logsumexp((b @ f) / t, dim=0) + t * math.log(self.weight)
+
+    def to(self, device: torch.device | str) -> ClutterBank:
+        return ClutterBank(self.features.to(device), self.temperature, self.weight)
 
 
 @dataclass(frozen=True)
@@ -175,7 +219,7 @@ def _loss(scores, verts_cam, K, tab, pixel_mask):
     cov, bary, vids = _loss_terms(scores, verts_cam, K, tab)
     obj = (bary * _scores_at(scores, cov, vids).to(bary.dtype)).sum(-1)
     pix = cov.pixel % (H * W)
-    gain = torch.relu(obj - scores.clutter_score.index_select(0, pix).to(obj.dtype))
+    gain = torch.relu(obj - scores.loss_clutter_score.index_select(0, pix).to(obj.dtype))
     if pixel_mask is not None:
         gain = gain * pixel_mask.reshape(-1).index_select(0, cov.pixel).to(gain.dtype)
     B = verts_cam.shape[0]

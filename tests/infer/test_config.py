@@ -44,6 +44,8 @@ KEYS = {
     "refine.gamma": float,
     "refine.tol": float,
     "refine.patience": int,
+    "refine.clutter": "Literal['mean', 'bank']",
+    "refine.clutter_weight": float,
     "estimate.multi_object": bool,
     "estimate.second_round_steps": int,
     "estimate.duplicate_iou": float,
@@ -57,7 +59,6 @@ KEYS = {
     "image_scale": float | None,
     "cache_dir": str | None,
     "calibration": str | None,
-    "clutter": "Literal['mean', 'bank']",
     "autocast": "Literal['none', 'bf16']",
 }
 
@@ -128,7 +129,8 @@ def test_a_key_that_would_be_ignored_is_an_error(tmp_path, text, key):
         ("image_size: [200, 256]\n", "image_size", r"\[200, 256\]"),
         ("image_scale: 0\n", "image_scale", "0"),
         ("autocast: fp8\n", "autocast", "'fp8'"),
-        ("clutter: max\n", "clutter", "'max'"),
+        ("refine:\n  clutter: max\n", "refine.clutter", "'max'"),
+        ("refine:\n  clutter_weight: 0\n", "refine.clutter_weight", "0"),
     ],
 )
 def test_a_bad_value_names_file_key_expected_and_value(tmp_path, text, where, got):
