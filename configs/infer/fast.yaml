@@ -18,6 +18,11 @@ refine:
   # image (bench/infer_speed.py --images, 40 ladder images, 2 idle cores), accuracy equal within
   # the method's noise on 2 x 40 ladders (docs/results.md, "Shorter refinement", session 16)
   patience: 25
+  # the loss's background model: the training's clutter queue (T log(w sum_k exp(f.b_k/T)),
+  # w 5e-4) instead of its mean: on 3 x 60 fresh ladders and two models (shipped, denoised
+  # training) acc @ pi/6 over L1-L3 +0.048 [+0.012, +0.081] and +0.043 [+0.004, +0.082],
+  # L0 +0.011 and +0.039 (docs/results.md, "The clutter bank in the fine stage", session 17)
+  clutter: bank
 estimate:
   multi_object: true
   second_round_steps: 40

@@ -88,7 +88,7 @@ def test_presets_load_to_their_values(tmp_path):
     assert fast == InferConfig(
         grid=GridConfig(azimuths=8, elevations=2, thetas=1, distances=7),
         coarse=CoarseConfig(max_peaks=4),
-        refine=RefineConfig(steps=150, milestones=(60, 110), patience=25),
+        refine=RefineConfig(steps=150, milestones=(60, 110), patience=25, clutter="bank"),
         estimate=EstimateConfig(second_round_steps=40, flip_steps=40),
         image_scale=1.0,
     )
