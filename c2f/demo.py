@@ -27,8 +27,8 @@ one category's budget): N x the training, test and val scenes and N x the traini
 docs/method.md, "Several categories"). The scenes keep 1-2 targets, of any of the categories,
 within TARGET_SIZE_RATIO of each other's bounding radius (presets written into DIR/presets:
 demo_train / demo_test plus `target_size_ratio`); the report adds acc @ pi/6 per category and
-level (metrics.json's per_level[L].per_category: one `c2f eval`). The expected cost is printed at the start
-(expected_minutes). One category (the default, car) runs exactly as before.
+level (metrics.json's per_level[L].per_category: one `c2f eval`). The expected cost is printed
+at the start (expected_minutes). One category (the default, car) runs exactly as before.
 
 Exit codes (docs/design.md, "Command line"): 0 done; 2 bad input (a bad option, an --out that
 is a file, a malformed DIR/stages.json: one line on stderr, nothing written); 1 a failed run
