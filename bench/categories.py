@@ -145,10 +145,6 @@ def predict(data: Path, folder: Path, args) -> tuple[Path, float]:
     return pred, seconds
 
 
-def evaluate(pred: Path, data: Path, metrics: Path) -> dict:
-    return evaluate_to(pred, data, metrics)
-
-
 def levels_of(metrics: dict, category: str) -> dict:
     """{L<level>: {figure: value, n}} of one category from c2f eval's per_level (every
     target of the dataset is of that category), None figures at a level without targets."""
@@ -169,7 +165,7 @@ def score_category(category: str, out: Path, args) -> dict:
     if model_categories is not None and category not in model_categories:
         return {"known": False, "levels": None, "overall": None, "confusions": None,
                 "infer_seconds": seconds}  # fmt: skip
-    m = evaluate(pred, data, folder / "metrics.json")
+    m = evaluate_to(pred, data, folder / "metrics.json")
     result = {
         "known": True,
         "levels": levels_of(m, category),
@@ -181,7 +177,7 @@ def score_category(category: str, out: Path, args) -> dict:
     if category == "bottle":
         other = "none" if result["symmetry"] != "none" else "zinf"
         copy = with_symmetry(data, category, other, out / f"eval_{args.seed}" / f"bottle_{other}")
-        m_other = evaluate(pred, copy, folder / f"metrics_{other}.json")
+        m_other = evaluate_to(pred, copy, folder / f"metrics_{other}.json")
         result["levels_" + other] = levels_of(m_other, category)
     return result
 

@@ -28,7 +28,6 @@ import torch.nn.functional as F
 
 from infer.config import CoarseConfig, GridConfig, Objective
 from infer.grid import PoseCache
-from infer.refine import clutter_score_map
 from posecore import pascal3d
 from posecore.pascal3d import Viewpoint
 
@@ -140,7 +139,7 @@ class GridScorer:
         if dev != self.device:
             self.to(dev)
         f = feature_map.reshape(C, H * W).float()
-        margins = vertex_features.to(dev).float() @ f - clutter_score_map(clutter.float(), f)[None]
+        margins = vertex_features.to(dev).float() @ f - (clutter.to(dev).float() @ f)[None, :]
         if explained is not None:
             margins = margins * (~explained.to(dev).reshape(1, H * W)).float()
         p = self.pad

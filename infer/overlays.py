@@ -109,14 +109,11 @@ def write_overlay(
         if cat in cuboids:
             draw_cuboid(truth, T, K, *cuboids[cat], (255, 255, 255))
     # Object evidence per pixel: the best vertex score over clutter, max over categories.
-    from infer.refine import clutter_score_map
-
     fmap = prep.feature_map
     C, h, w = fmap.shape
     f = fmap.reshape(C, -1)
     evidence = np.max(np.stack([
-        ((m.vertex_features @ f).max(0).values - clutter_score_map(m.clutter, f)).numpy()
-        for m in models
+        ((m.vertex_features @ f).max(0).values - m.clutter @ f).numpy() for m in models
     ]), axis=0).reshape(h, w)  # fmt: skip
     score_img = _heat(_to_image(evidence.astype(np.float32), prep, (H, W)), (H, W))
     assign = np.zeros((h, w, 3), np.uint8)

@@ -75,7 +75,7 @@ class ImageScores:
         f = feature_map.reshape(C, H * W)
         vf = vertex_features.to(f.device, f.dtype)
         refine = None if bank is None else bank.score_map(f)
-        return cls(vf @ f, clutter_score_map(clutter, f), (H, W), refine)
+        return cls(vf @ f, clutter.to(f.device, f.dtype) @ f, (H, W), refine)
 
     @property
     def loss_clutter_score(self) -> torch.Tensor:
@@ -83,12 +83,6 @@ class ImageScores:
         return (
             self.clutter_score if self.refine_clutter_score is None else self.refine_clutter_score
         )
-
-
-def clutter_score_map(clutter: torch.Tensor, f: torch.Tensor) -> torch.Tensor:
-    """(N,) b . f: the clutter mean b (C,) against N pixel features f (C, N), in f's dtype and
-    device."""
-    return clutter.to(f.device, f.dtype) @ f
 
 
 @dataclass(frozen=True)
@@ -102,7 +96,8 @@ class ClutterBank:
     loss (each clutter logit f . b_k / T + log w, train/loss.py) in dot-product units, which
     the object score f . C_v is compared with. Unlike the mean's f . b, it is high wherever f
     resembles any background feature of training, so that occluders and background claimed
-    by a hypothesis do not pay off as object pixels (docs/results.md, "Clutter model").
+    by a hypothesis do not pay off as object pixels (docs/results.md, "The clutter bank in the
+    fine stage").
 
     features (K, C) unit rows; temperature T (the checkpoint's loss.temperature); weight w
     (RefineConfig.clutter_weight; the training's loss.clutter_weight is 0.005).

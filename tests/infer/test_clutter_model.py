@@ -13,7 +13,7 @@ import torch.nn.functional as F
 
 from infer.config import RefineConfig
 from infer.predictor import clutter_bank
-from infer.refine import ClutterBank, ImageScores, clutter_score_map, render_and_compare_loss
+from infer.refine import ClutterBank, ImageScores, render_and_compare_loss
 
 
 def _features(seed=0, C=8, H=3, W=4, V=5, K=7):
@@ -34,7 +34,7 @@ def test_bank_score_known_values_against_a_slow_sum():
     assert torch.allclose(got, torch.tensor(slow), atol=1e-5)
     # one feature of weight 1: the bank is that feature's dot product
     one = ClutterBank(bank[:1], T, 1.0).score_map(f)
-    assert torch.allclose(one, clutter_score_map(bank[0], f), atol=1e-6)
+    assert torch.allclose(one, bank[0] @ f, atol=1e-6)
 
 
 def test_image_scores_keep_the_mean_and_give_the_loss_the_bank():
