@@ -28,6 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "pack": ("infer.pack:main", "a trained checkpoint as a model to run and ship (no optimiser)"),
     "calibrate": ("infer.calibrate:main", "fit estimate probabilities on held-out labelled images"),
     "eval": ("infer.evaluate:main", "score predictions against a dataset"),
+    "compare": ("infer.compare:main", "two predictions of the same images, paired, with intervals"),
     "viz": ("infer.landscape:viz_main", "plots: `c2f viz landscape` (the loss around a pose)"),
     "demo": ("c2f.demo:main", "the pipeline on built-in data, on this CPU"),
 }

@@ -160,24 +160,43 @@ class MatchedObject:
     elev_err: float = math.nan
 
 
-def evaluate(
-    pred_path: str | Path,
-    gt_root: str | Path,
-    split: str | None = None,
-    rot_threshold: float = math.pi / 3,
-    add_threshold: float | str | AddThreshold = DEFAULT_ADD_THRESHOLD,
-) -> dict:
-    """The metrics dict of docs/design.md ("Predictions and metrics"): thresholds, overall,
-    per_category, per_level, and ladder when the dataset has occlusion ladders.
+@dataclass
+class Matching:
+    """Predictions matched to a dataset's labelled targets (match_predictions): what every
+    figure of `evaluate` and the paired comparison of infer.compare is computed from.
 
-    rot_threshold: radians. add_threshold: "0.1d" (share of the diameter) or a length in
-    dataset units (a number, or its string) (parse_add_threshold).
+    keypoints: {category: (26, 3) ADD points of its cuboid}; symmetry and diameter (the
+    cuboid's diagonal, dataset units) per category; matched: one MatchedObject per labelled
+    target of a predicted image; detections / ground_truths: per category, for mAP (each
+    ground truth with its level); ladder_levels: {(split, scene_id): the levels its images
+    request}; calibration: (probability, detection label) per estimate.
     """
-    add_thr = parse_add_threshold(add_threshold)
+
+    checkpoint: object
+    info: records.DatasetInfo
+    keypoints: dict[str, np.ndarray]
+    symmetry: dict[str, str]
+    diameter: dict[str, float]
+    matched: list[MatchedObject]
+    detections: dict[str, list[metrics.Detection]]
+    ground_truths: dict[str, list[tuple[metrics.GroundTruth, int | None]]]
+    ladder_levels: dict[tuple[str, int], set[int]]
+    calibration: list[tuple[float, int]]
+    confusion: Confusions
+    #: (split, scene_id, im_id) of every predicted image
+    predicted_images: set[tuple[str, int, int]]
+
+
+def match_predictions(
+    pred_path: str | Path, gt_root: str | Path, split: str | None = None
+) -> Matching:
+    """Read a predictions file (its poses checked, check_poses) and match it, image by image
+    and category by category, to the labelled targets of gt_root (module docstring,
+    "Matching"). Only the model's categories are scored (all the dataset's when the
+    predictions do not say); split: only that split."""
     images, checkpoint, model_categories = preds.read(pred_path)
     check_poses(images, pred_path)
     info = records.read_dataset_info(gt_root)
-    # Score the model's categories (all the dataset's when the predictions do not say).
     wanted = set(info.categories) if model_categories is None else set(model_categories)
     kps = {
         c: add_keypoints(ci.cuboid_lower, ci.cuboid_upper)
@@ -192,7 +211,7 @@ def evaluate(
     dets: dict[str, list[metrics.Detection]] = defaultdict(list)
     gts: dict[str, list[tuple[metrics.GroundTruth, int | None]]] = defaultdict(list)
     ladder_levels: dict[tuple[str, int], set[int]] = defaultdict(set)
-    calibration: list[tuple[float, int]] = []  # (probability, detection label) per estimate
+    calibration: list[tuple[float, int]] = []
     confusion = Confusions(info)
     for sp in splits:
         for scene in records.list_scenes(gt_root, sp):
@@ -206,6 +225,29 @@ def evaluate(
                     )
                     calibration += _probability_labels(by_image[key], frame, info, kps)
                     confusion.add(frame, by_image[key], scene)
+    return Matching(checkpoint, info, kps, sym, diam, matched, dets, gts, ladder_levels,
+                    calibration, confusion, set(by_image))  # fmt: skip
+
+
+def evaluate(
+    pred_path: str | Path,
+    gt_root: str | Path,
+    split: str | None = None,
+    rot_threshold: float = math.pi / 3,
+    add_threshold: float | str | AddThreshold = DEFAULT_ADD_THRESHOLD,
+) -> dict:
+    """The metrics dict of docs/design.md ("Predictions and metrics"): thresholds, overall,
+    per_category, per_level, and ladder when the dataset has occlusion ladders.
+
+    rot_threshold: radians. add_threshold: "0.1d" (share of the diameter) or a length in
+    dataset units (a number, or its string) (parse_add_threshold).
+    """
+    add_thr = parse_add_threshold(add_threshold)
+    scan = match_predictions(pred_path, gt_root, split)
+    info, kps, sym, diam = scan.info, scan.keypoints, scan.symmetry, scan.diameter
+    matched, dets, gts = scan.matched, scan.detections, scan.ground_truths
+    checkpoint, calibration, confusion = scan.checkpoint, scan.calibration, scan.confusion
+    ladder_levels = scan.ladder_levels
 
     def ap(cat: str, level: int | None = None, add: AddThreshold = add_thr) -> float:
         """The category's AP; with a level, on the images holding a target of that level,
@@ -539,7 +581,7 @@ def ladder_curve(
                 by_ladder[t[:2]].append(a[lo] - a[lo + 1])
         if not by_ladder:
             continue
-        mean, ci = _cluster_bootstrap([np.stack(v) for v in by_ladder.values()])
+        mean, ci = cluster_bootstrap([np.stack(v) for v in by_ladder.values()])
         entry: dict = {"from": lo, "to": lo + 1,
                        "n_pairs": sum(len(v) for v in by_ladder.values()),
                        "n_ladders": len(by_ladder)}  # fmt: skip
@@ -554,7 +596,7 @@ def ladder_curve(
         for t, a in complete.items():
             if lv in ladder_levels[t[:2]]:
                 by_ladder[t[:2]].append(a[lv])
-        mean_acc, ci = _cluster_bootstrap([np.stack(v) for v in by_ladder.values()])
+        mean_acc, ci = cluster_bootstrap([np.stack(v) for v in by_ladder.values()])
         levels[str(lv)] = {"n": sum(len(v) for v in by_ladder.values()),
                            "n_ladders": len(by_ladder),
                            **{k: float(mean_acc[i]) for i, k in enumerate(names)},
@@ -597,7 +639,7 @@ def _intervals(names: list[str], ci: tuple | None) -> dict:
 def _cluster_bootstrap_ratio(clusters: list[np.ndarray], k: int) -> tuple[np.ndarray, tuple | None]:
     """The ratio sum(numerators) / sum(denominators) over all rows of clusters [(n_i, 2K)]
     (numerators in columns :K, denominators in K:), and its 95% percentile interval from
-    resamples of whole clusters, as _cluster_bootstrap (NaN where a denominator sums to 0;
+    resamples of whole clusters, as cluster_bootstrap (NaN where a denominator sums to 0;
     resamples with a zero denominator are left out of the interval)."""
     sums = np.stack([c.sum(axis=0) for c in clusters])  # (C, 2K)
 
@@ -619,7 +661,7 @@ def _cluster_bootstrap_ratio(clusters: list[np.ndarray], k: int) -> tuple[np.nda
     return ratio, (lo, hi)
 
 
-def _cluster_bootstrap(clusters: list[np.ndarray]) -> tuple[np.ndarray, tuple | None]:
+def cluster_bootstrap(clusters: list[np.ndarray]) -> tuple[np.ndarray, tuple | None]:
     """Mean over all rows of clusters [(n_i, K)], and its 95% percentile interval (lo (K,),
     hi (K,)) from BOOTSTRAP_RESAMPLES resamples of whole clusters with replacement (seed
     BOOTSTRAP_SEED); None with fewer than 2 clusters."""

@@ -139,13 +139,13 @@ def test_ratio_bootstrap_zero_denominator():
 def test_bootstrap_interval_known_values_and_determinism():
     # Two ladders of one pair each, drops 1 and 0: resamples give 1, 1/2, 1/2, 0 equally
     # likely, so the 2.5% and 97.5% quantiles are 0 and 1.
-    mean, (lo, hi) = ev._cluster_bootstrap([np.array([[1.0]]), np.array([[0.0]])])
+    mean, (lo, hi) = ev.cluster_bootstrap([np.array([[1.0]]), np.array([[0.0]])])
     assert mean[0] == 0.5 and lo[0] == 0.0 and hi[0] == 1.0
     clusters = [np.array([[1.0, 0.0], [0.0, 1.0]]), np.array([[-1.0, 0.0]]), np.array([[1.0, 1.0]])]
-    a, b = ev._cluster_bootstrap(clusters), ev._cluster_bootstrap(clusters)
+    a, b = ev.cluster_bootstrap(clusters), ev.cluster_bootstrap(clusters)
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])  # fixed seed
     assert np.allclose(a[0], [0.25, 0.5])  # over all rows, not the mean of ladder means
-    assert ev._cluster_bootstrap([np.array([[1.0]])])[1] is None  # one ladder: no interval
+    assert ev.cluster_bootstrap([np.array([[1.0]])])[1] is None  # one ladder: no interval
 
 
 def test_cli_writes_the_ladder_section(tmp_path):
