@@ -15,8 +15,11 @@ Prints one JSON line (`bench: occlusion`): `levels` (the paired accuracy per lev
 interval, over the targets present at every level), `ratios` (accuracy at L over L0, with the
 interval, the paper's robustness figure: 0.82 / 0.59 / 0.34 for L1 / L2 / L3), `drops` (the
 paired drops L -> L+1 with their intervals), `map` and `estimates_per_target`. Intervals are
-`c2f eval`'s: 95% percentile bootstrap over ladders (infer/evaluate.py). Writes OUT/occlusion.json
-and OUT/metrics.md.
+`c2f eval`'s: 95% percentile bootstrap over ladders (infer/evaluate.py). With `--baseline B`,
+B is scored on the same ladders (`baseline`) and each model gets `vs_baseline`: per level, over
+L1-L3 and over all, its difference from B paired target by target, with the 95% interval over
+ladders and the targets only it / only B gets right (`c2f compare`, infer/compare.py): a gain
+counts where that interval is above 0. Writes OUT/occlusion.json and OUT/metrics.md.
 
     python bench/occlusion.py --checkpoint RUN/checkpoints/last.pt --out OUT --seed 500
         [--ladders 40] [--preset configs/synth/demo_test.yaml] [--resolution 320x240]
@@ -24,6 +27,9 @@ and OUT/metrics.md.
     python bench/occlusion.py --checkpoint S0.pt S1.pt S2.pt --out OUT --seed 930
         # several models (training seeds of one recipe) on the same ladders: one line with
         # each model's figures under "runs" and their mean, min and max under "over_models"
+    python bench/occlusion.py --checkpoint S1.pt S2.pt --baseline OLD.pt --out OUT --seed 934
+        # each model against a baseline on the same ladders, paired target by target
+        # (`c2f compare`): "vs_baseline" per run, and the differences' mean, min and max
     python bench/occlusion.py --smoke    # CI: a 2-step toy model on 2 tiny ladders
     python bench/occlusion.py --smoke --checkpoint C   # the same with the model C
 """
@@ -49,6 +55,8 @@ from testing.benchtools import (  # noqa: E402
 )
 
 SPLIT = "ladder"
+#: the level groups of the comparison with a baseline that the bench line keeps
+COMPARED = ("0", "1", "2", "3", "1-3", "all")
 
 
 def render(out: Path, args) -> Path:
@@ -94,7 +102,21 @@ def score(data: Path, out: Path, checkpoint: str, args) -> dict:
     seconds = time.perf_counter() - t0
     result = figures(evaluate_to(pred, data, metrics), json.loads(pred.read_text()))
     result["infer_seconds"] = seconds
+    result["predictions"] = str(pred)
     return result
+
+
+def versus(data: Path, baseline: dict, run: dict) -> dict:
+    """`c2f compare` of a scored run against the scored baseline on the same ladders: per
+    level group (COMPARED), the difference run - baseline in acc @ pi/6 and pi/18 with its
+    95% interval over ladders, and the targets only the run / only the baseline gets right."""
+    from infer.compare import compare
+
+    levels = compare([(str(data), baseline["predictions"], run["predictions"])])["levels"]
+    keys = ("n", "diff_acc_pi6", "ci95_diff_acc_pi6", "b_only_acc_pi6", "a_only_acc_pi6",
+            "diff_acc_pi18", "ci95_diff_acc_pi18")  # fmt: skip
+    names = {"b_only_acc_pi6": "run_only_acc_pi6", "a_only_acc_pi6": "baseline_only_acc_pi6"}
+    return {g: {names.get(k, k): levels[g][k] for k in keys} for g in COMPARED if g in levels}
 
 
 def over_models(runs: list[dict]) -> dict:
@@ -118,6 +140,9 @@ def over_models(runs: list[dict]) -> dict:
                   for lv in ratios},
         "map": stats([r["map"] for r in runs]),
         "estimates_per_target": stats([r["estimates_per_target"] for r in runs]),
+        **({"diff_vs_baseline_acc_pi6": {
+            g: stats([r["vs_baseline"].get(g, {}).get("diff_acc_pi6") for r in runs])
+            for g in COMPARED}} if all("vs_baseline" in r for r in runs) else {}),
     }  # fmt: skip
 
 
@@ -126,6 +151,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--checkpoint", nargs="+", help="the model, or several on the same ladders (or --smoke)"
     )
+    ap.add_argument("--baseline", help="a model to compare each --checkpoint with, paired by "
+                    "target on the same ladders (c2f compare)")  # fmt: skip
     ap.add_argument("--out", help="folder for the rendered ladders and the results")
     ap.add_argument("--smoke", action="store_true", help="tiny plumbing run for CI")
     ap.add_argument("--ladders", type=int, default=40, help="ladders (scenes) to render")
@@ -143,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
         # a given --checkpoint is scored instead of the 2-step toy model (the tests share one)
         args.checkpoint = args.checkpoint or [smoke_checkpoint(tmp)]
         args.ladders, args.resolution, args.samples, args.workers = 2, "96x72", 1, 1
-    for checkpoint in args.checkpoint or [None]:
+    for checkpoint in (args.checkpoint or [None]) + ([args.baseline] if args.baseline else []):
         problem = check_checkpoint_and_out(checkpoint, args.out)
         if problem:
             print(problem, file=sys.stderr)
@@ -160,15 +187,24 @@ def main(argv: list[str] | None = None) -> int:
     print("[occlusion] infer + eval", file=sys.stderr)
     head = {"bench": "occlusion", "preset": Path(args.preset).name, "seed": args.seed,
             "ladders": args.ladders}  # fmt: skip
+    base = None
+    if args.baseline:
+        base = {"checkpoint": args.baseline, **score(data, out / "baseline", args.baseline, args)}
     if len(args.checkpoint) == 1:
         line = {**head, "checkpoint": args.checkpoint[0],
                 **score(data, out, args.checkpoint[0], args)}  # fmt: skip
+        if base is not None:
+            line.update(baseline=base, vs_baseline=versus(data, base, line))
     else:
         runs = [
             {"checkpoint": c, **score(data, out / f"model{i}", c, args)}
             for i, c in enumerate(args.checkpoint)
         ]
+        if base is not None:
+            for r in runs:
+                r["vs_baseline"] = versus(data, base, r)
         line = {**head, "checkpoints": args.checkpoint, "runs": runs,
+                **({"baseline": base} if base is not None else {}),
                 "over_models": over_models(runs)}  # fmt: skip
     line.update(render_seconds=render_seconds, seconds=time.perf_counter() - t0)
     (out / "occlusion.json").write_text(json.dumps(line, indent=1))

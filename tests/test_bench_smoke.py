@@ -244,8 +244,15 @@ def test_transfer_bench_smoke(smoke_model):
 @pytest.mark.bpy
 def test_occlusion_bench_smoke(smoke_model):
     before = _sha256(smoke_model)
-    out = _run("occlusion.py", "--checkpoint", smoke_model)
+    # the model against itself as the baseline: every paired difference is 0
+    out = _run("occlusion.py", "--checkpoint", smoke_model, "--baseline", smoke_model)
     assert out["checkpoint"] == smoke_model and _sha256(smoke_model) == before  # only read
+    versus = {"n": int, "diff_acc_pi6": NUM, "run_only_acc_pi6": int,
+              "baseline_only_acc_pi6": int, "diff_acc_pi18": NUM}  # fmt: skip
+    _check(out["vs_baseline"], {g: versus for g in ("0", "1", "2", "3", "1-3", "all")})
+    assert all(v["diff_acc_pi6"] == 0 and v["run_only_acc_pi6"] == 0
+               for v in out["vs_baseline"].values())  # fmt: skip
+    assert out["baseline"]["levels"] == out["levels"]
     level = {"n": int, "n_ladders": int, "acc_pi6": NUM, "acc_pi18": NUM}
     drop = {"from": int, "to": int, "n_pairs": int, "n_ladders": int, "drop_acc_pi6": NUM}
     _check(out, {"bench": str, "checkpoint": str, "preset": str, "seed": int, "ladders": int,
