@@ -24,7 +24,9 @@ Both files of a set must predict the same images: a paired comparison over diffe
 would compare the images, not the models. A dataset given in two sets is refused (its targets
 would count twice).
 
-Prints a Markdown table; --out writes the JSON and the same table beside it (.md).
+Prints a Markdown table; --out writes the JSON, the same table beside it (.md) and a plot
+(.png): per level and group, the accuracies under A and B (left) and the difference B - A with
+its interval (right), at pi/6 and pi/18.
 
 Exit codes: 0 done; 2 bad input (a file that cannot be read, predictions of other images, a
 set repeated, a bad --out, named in one line; nothing written); 1 no labelled target to
@@ -170,6 +172,45 @@ def markdown_table(result: dict, names: tuple[str, str] = ("A", "B")) -> str:
     return "\n".join(lines) + "\n"
 
 
+def plot(result: dict, path: str | Path, names: tuple[str, str] = ("A", "B")) -> None:
+    """The comparison as a figure (module docstring) written to path (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    a, b = names
+    groups = list(result["levels"])
+    x = np.arange(len(groups))
+    labels = [f"L{g}" if g.isdigit() else g for g in groups]
+    fig, (left, right) = plt.subplots(1, 2, figsize=(9.0, 3.4))
+    for k, (name, label) in enumerate((("acc_pi6", "pi/6"), ("acc_pi18", "pi/18"))):
+        shift = (k - 0.5) * 0.3
+        for side, who, marker in (("a", a, "o"), ("b", b, "s")):
+            ys = [result["levels"][g][f"{name}_{side}"] for g in groups]
+            left.plot(x + shift, ys, marker, color=f"C{k}", label=f"{who} @ {label}",
+                      fillstyle="none" if side == "a" else "full")  # fmt: skip
+        d = np.array([result["levels"][g][f"diff_{name}"] for g in groups])
+        ci = [
+            result["levels"][g][f"ci95_diff_{name}"] or [v, v]
+            for g, v in zip(groups, d, strict=True)
+        ]  # no interval (one scene): a point
+        err = np.abs(np.array(ci).T - d)
+        right.errorbar(x + shift, d, yerr=err, fmt="o", color=f"C{k}", capsize=3,
+                       label=f"@ {label}")  # fmt: skip
+    left.set_ylim(0, 1)
+    left.set_ylabel("accuracy")
+    right.axhline(0.0, color="grey", lw=0.8)
+    right.set_ylabel(f"{b} - {a} (95% interval)")
+    for ax in (left, right):
+        ax.set_xticks(x, labels)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="c2f compare",
@@ -182,15 +223,16 @@ def main(argv: list[str] | None = None) -> int:
                     "its images (c2f infer); repeat to pool datasets")  # fmt: skip
     ap.add_argument("--names", nargs=2, default=("A", "B"), metavar=("A", "B"),
                     help="what to call the two in the table (default A B)")  # fmt: skip
-    ap.add_argument("--out", help="comparison JSON (the table is written beside it as .md)")
+    ap.add_argument("--out", help="comparison JSON (the table .md and the plot .png beside it)")
     args = ap.parse_args(argv)
     try:
         if args.out:
             out = Path(args.out)
-            for path in (out, out.with_suffix(".md")):
+            written = [out, out.with_suffix(".md"), out.with_suffix(".png")]
+            for path in written:
                 check_output_file(path, "--out")
             inputs = [(f"--set {i + 1}", p) for i, s in enumerate(args.sets) for p in s[1:]]
-            check_overlaps([("--out", out), ("--out", out.with_suffix(".md"))], inputs,
+            check_overlaps([("--out", p) for p in written], inputs,
                            [(f"--set {i + 1}", s[0]) for i, s in enumerate(args.sets)])  # fmt: skip
         result = compare([tuple(s) for s in args.sets])
     except ValueError as exc:  # CompareInputError and RecordError: named in the message
@@ -207,6 +249,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             records.atomic_write_json(out, result)
             records.atomic_write_bytes(out.with_suffix(".md"), table.encode("utf-8"))
+            plot(result, out.with_suffix(".png"), tuple(args.names))
         except OSError as exc:
             print(f"c2f compare: cannot write the outputs: {exc}", file=sys.stderr)
             return 1

@@ -160,6 +160,7 @@ def test_cli_writes_json_and_table(tmp_path, capsys):
     assert data["names"] == ["base", "lever"] and data["sets"][0]["images"] == 12
     assert data["sets"][0]["targets"] == 16
     assert out.with_suffix(".md").read_text() == printed
+    assert out.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_other_images_refused(tmp_path, capsys):
