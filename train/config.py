@@ -84,6 +84,13 @@ class DataConfig:
     )
     workers: int = _f(2, "DataLoader worker processes (0: load in the main process)")
     max_resample: int = _f(20, "attempts to replace a bad or empty sample before giving up")
+    feature_cache_draws: int = _f(
+        0,
+        "K > 0: each training object is drawn under one of K fixed augmentations, and the "
+        "frozen encoder's features of each (object, draw) are computed once and kept in "
+        "memory with its labels (train/feature_cache.py; needs optim.encoder_lr_ratio 0); "
+        "0: a new augmentation every time, no cache",
+    )
 
 
 @dataclass
@@ -322,6 +329,16 @@ class TrainConfig:
                 raise ConfigError(f"data.sources[{s.path}].weight: expected > 0, got {s.weight}")
         if not 0.0 <= d.val_holdout < 1.0:
             raise ConfigError(f"data.val_holdout: expected in [0, 1), got {d.val_holdout}")
+        if int(d.feature_cache_draws) != d.feature_cache_draws or d.feature_cache_draws < 0:
+            raise ConfigError(
+                f"data.feature_cache_draws: expected an integer >= 0, got {d.feature_cache_draws}"
+            )
+        if d.feature_cache_draws and o.encoder_lr_ratio != 0.0:
+            raise ConfigError(
+                f"data.feature_cache_draws: {d.feature_cache_draws} caches the encoder's "
+                f"features, which needs a frozen encoder (optim.encoder_lr_ratio 0), got "
+                f"optim.encoder_lr_ratio {o.encoder_lr_ratio}"
+            )
         if self.model.backbone not in ("resnet50", "resnet18", "efficientnet_lite0"):
             raise ConfigError(
                 "model.backbone: expected resnet50 | resnet18 | efficientnet_lite0, "

@@ -536,7 +536,8 @@ def collate(samples: list[dict]) -> dict[str, torch.Tensor]:
     Returns: image (B, 3, H, W) uint8, category (B,) int64, K (B, 3, 3) float64, cam_from_obj
     (B, 4, 4) float64, uv (B, Vmax, 2) float32 pixels, visible (B, Vmax) bool (False in the
     padding), bg_uv (B, S, 2) float32, bg_valid (B, S) bool. Empty samples (a validation
-    object no longer visible) are dropped.
+    object no longer visible) are dropped; samples without "image" (train.feature_cache's
+    labels) give a batch without it.
     """
     samples = [s for s in samples if s]
     if not samples:
@@ -549,8 +550,9 @@ def collate(samples: list[dict]) -> dict[str, torch.Tensor]:
         V = s["uv"].shape[0]
         uv[i, :V] = s["uv"]
         visible[i, :V] = s["visible"]
+    images = {"image": torch.stack([s["image"] for s in samples])} if "image" in samples[0] else {}
     return {
-        "image": torch.stack([s["image"] for s in samples]),
+        **images,
         "category": torch.tensor([s["category"] for s in samples], dtype=torch.long),
         "K": torch.stack([s["K"] for s in samples]),
         "cam_from_obj": torch.stack([s["cam_from_obj"] for s in samples]),

@@ -312,6 +312,9 @@ class StepSampler(Sampler[list[SampleKey]]):
     floor(B / n) or ceil(B / n) slots, and a batch smaller than n holds distinct ones); a
     slot's source is drawn among the sources holding objects of its category with their
     weights, the object uniformly among that source's objects of the category.
+
+    draws > 0 (data.feature_cache_draws): a sample's seed is one of its object's `draws` fixed
+    seeds, picked at random, instead of a fresh one; draws 0 leaves every batch as before.
     """
 
     def __init__(
@@ -323,8 +326,10 @@ class StepSampler(Sampler[list[SampleKey]]):
         end_step: int,
         seed: int,
         rank: int = 0,
+        draws: int = 0,
     ) -> None:
         self.sizes = np.array([len(s.train) for s in index.sources])
+        self.draws = int(draws)
         w = np.array([s.weight for s in index.sources], float)
         self.p = w / w.sum()
         self.batch_size, self.accumulate = int(batch_size), int(accumulate)
@@ -356,8 +361,18 @@ class StepSampler(Sampler[list[SampleKey]]):
         keys = []
         for s in src:
             idx = int(rng.integers(0, self.sizes[s]))
-            keys.append(SampleKey(int(s), idx, int(rng.integers(0, 2**63 - 1))))
+            keys.append(SampleKey(int(s), idx, self._sample_seed(rng, int(s), idx)))
         return keys
+
+    def _sample_seed(self, rng: np.random.Generator, source: int, index: int) -> int:
+        """The sample's generator seed: a fresh one (draws 0), or the seed of one of the
+        object's `draws` fixed augmentations, the same for every step and rank that draws it
+        (so that train.feature_cache can reuse what it made)."""
+        if not self.draws:
+            return int(rng.integers(0, 2**63 - 1))
+        draw = int(rng.integers(0, self.draws))
+        fixed = np.random.default_rng([self.seed, 3, source, index, draw])
+        return int(fixed.integers(0, 2**63 - 1))
 
     def _balanced_batch(self, rng: np.random.Generator) -> list[SampleKey]:
         """A batch with an equal share per category (class docstring)."""
@@ -368,7 +383,7 @@ class StepSampler(Sampler[list[SampleKey]]):
             srcs, p, members = self.by_category[int(order[slot % n])]
             j = int(rng.choice(len(srcs), p=p))
             idx = int(members[j][int(rng.integers(0, len(members[j])))])
-            keys.append(SampleKey(int(srcs[j]), idx, int(rng.integers(0, 2**63 - 1))))
+            keys.append(SampleKey(int(srcs[j]), idx, self._sample_seed(rng, int(srcs[j]), idx)))
         return keys
 
     def __iter__(self) -> Iterator[list[SampleKey]]:

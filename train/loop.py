@@ -34,6 +34,7 @@ from train.backbones import FEATURE_STRIDE, build_feature_net, sample_at_pixels
 from train.checkpoint import read_checkpoint, remove_stale_temporaries, save_checkpoint
 from train.config import ConfigError, TrainConfig, to_dict
 from train.data import ObjectSampleDataset, make_loader
+from train.feature_cache import FeatureCache
 from train.index import (
     VAL_SEED,
     SampleKey,
@@ -321,12 +322,19 @@ def train(
             torch.distributed.broadcast(buf, src=0)
 
     end_step = min(o.max_steps, stop_at_step) if stop_at_step is not None else o.max_steps
+    draws = cfg.data.feature_cache_draws
     sampler = StepSampler(
-        index, o.batch_size, o.accumulate, start_step, end_step, cfg.seed, dist.rank
+        index, o.batch_size, o.accumulate, start_step, end_step, cfg.seed, dist.rank, draws
     )
-    # page-locked batches on CUDA, so that the copies to the GPU overlap the compute
-    pin = device.type == "cuda"
-    loader = make_loader(train_set, sampler, cfg.data.workers, pin_memory=pin)
+    cache = loader = None
+    if draws:  # the frozen encoder's features kept per (object, draw): no loader
+        cache = FeatureCache(
+            train_set, net, device, lambda: torch.autocast(device.type, amp_dtype, enabled=use_amp)
+        )
+    else:
+        # page-locked batches on CUDA, so that the copies to the GPU overlap the compute
+        pin = device.type == "cuda"
+        loader = make_loader(train_set, sampler, cfg.data.workers, pin_memory=pin)
 
     # ---- outputs (rank 0)
     writer = csv_file = csv_writer = pbar = None
@@ -420,7 +428,7 @@ def train(
     window_parts = dict.fromkeys(STEP_PARTS, 0.0)  # seconds per part in this log window
     window_t = time.perf_counter()
     t0 = time.perf_counter()
-    batches = iter(loader)
+    batches = iter(loader) if loader is not None else None
     try:
         for step in range(start_step, end_step):
             lr = lr_at(step, cfg)
@@ -431,15 +439,21 @@ def train(
                 _freeze_encoder_bn(net)
             for micro in range(o.accumulate):
                 tick = time.perf_counter()
-                batch = next(batches)
+                if cache is not None:  # "data" then includes the cache's loads and encodings
+                    batch, encoded = cache.batch(sampler.batch(step, micro))
+                else:
+                    batch = next(batches)
                 tick = _lap(window_parts, "data", tick)
-                images = batch["image"].to(device, non_blocking=True).float() / 255.0
-                images = images.contiguous(memory_format=torch.channels_last)
                 last_micro = micro == o.accumulate - 1
                 sync = model.no_sync() if dist.distributed and not last_micro else nullcontext()
                 with sync:
                     with torch.autocast(device.type, dtype=amp_dtype, enabled=use_amp):
-                        feats = model(net.normalize(images))  # (B, D, H/8, W/8)
+                        if cache is not None:
+                            feats = model(encoded=encoded)  # (B, D, H/8, W/8)
+                        else:
+                            images = batch["image"].to(device, non_blocking=True).float() / 255.0
+                            images = images.contiguous(memory_format=torch.channels_last)
+                            feats = model(net.normalize(images))
                     feats = feats.float()
                     tick = _lap(window_parts, "forward", tick)
                     uv = batch["uv"].to(device, non_blocking=True)
@@ -546,6 +560,11 @@ def train(
     finally:
         if pbar is not None:
             pbar.close()
+        if cache is not None and dist.is_main:
+            st = cache.stats
+            print(f"c2f train: feature cache: {st.entries} samples kept ({st.nbytes / 1e6:.0f} "
+                  f"MB), {st.encoded} of {st.drawn} drawn loaded and encoded",
+                  file=sys.stderr)  # fmt: skip
         if csv_file is not None:
             csv_file.close()
         if writer is not None:

@@ -115,15 +115,27 @@ class FeatureNet(nn.Module):
         """RGB in [0, 1] (B, 3, H, W) -> the encoder's normalised input (B, 3, H, W)."""
         return (images - self._mean.to(images.dtype)) / self._std.to(images.dtype)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if x.ndim != 4 or x.shape[1] != 3:
-            raise ValueError(f"images: expected shape (B, 3, H, W), got {tuple(x.shape)}")
+    def forward(
+        self, x: torch.Tensor | None = None, *, encoded: list[torch.Tensor] | None = None
+    ) -> torch.Tensor:
+        """Images x, or `encoded`: the encoder's output for them (`encode`; a frozen encoder's
+        features kept by train.feature_cache), which skips the encoder."""
+        if encoded is None:
+            encoded = self.encode(x)
+        c8, c16, c32 = encoded
+        y = self.up8(self.up16(c32, c16), c8)
+        return F.normalize(self.project(y), dim=1)
+
+    def encode(self, x: torch.Tensor) -> list[torch.Tensor]:
+        """Normalised images (B, 3, H, W) -> the encoder's features at strides 8, 16 and 32:
+        [(B, C8, H/8, W/8), (B, C16, H/16, W/16), (B, C32, H/32, W/32)]."""
+        if x is None or x.ndim != 4 or x.shape[1] != 3:
+            shape = None if x is None else tuple(x.shape)
+            raise ValueError(f"images: expected shape (B, 3, H, W), got {shape}")
         H, W = x.shape[-2:]
         if H % self.stride or W % self.stride:
             raise ValueError(f"images: expected H and W multiples of {self.stride}, got {H}x{W}")
-        c8, c16, c32 = self.encoder(x)
-        y = self.up8(self.up16(c32, c16), c8)
-        return F.normalize(self.project(y), dim=1)
+        return list(self.encoder(x))
 
     def encoder_batchnorms(self) -> list[nn.BatchNorm2d]:
         """The encoder's BatchNorm layers (frozen in eval mode when fine-tuning small batches)."""
