@@ -384,7 +384,11 @@ def train(
         nonlocal val_batches
         if val_batches is None:  # fixed samples: load once
             groups = [val_keys[i : i + o.batch_size] for i in range(0, len(val_keys), o.batch_size)]
-            val_batches = [b for b in make_loader(val_set, groups, cfg.data.workers) if b]
+            # With the feature cache this process has loaded samples itself (OpenCV's and
+            # torch's threads started): a loader worker forked now can deadlock on a lock one
+            # of them held, so validation loads here too.
+            workers = cfg.data.workers if cache is None else 0
+            val_batches = [b for b in make_loader(val_set, groups, workers) if b]
         return correspondence_accuracy(
             net, bank, val_batches, neighbours, amp=use_amp, amp_dtype=amp_dtype
         )

@@ -119,6 +119,15 @@ def test_cached_training_is_deterministic(tiny_config, tmp_path, capsys):
     assert "feature cache:" in err and "of 16 drawn loaded and encoded" in err
 
 
+def test_cached_training_validates_with_a_loader_worker(tiny_config, tmp_path):
+    """data.workers 1: training loads in this process (the cache), and validation then loads
+    here too instead of forking a worker (which hung after this process ran OpenCV)."""
+    cfg = tiny_config(data__feature_cache_draws=2, data__workers=1, optim__max_steps=2,
+                      val_every=1, **FROZEN)  # fmt: skip
+    result = train(cfg, tmp_path / "run", progress=False)
+    assert result.step == 2 and "acc" in result.val
+
+
 def test_cache_needs_a_frozen_encoder(tiny_config):
     cfg = tiny_config(data__feature_cache_draws=4, optim__encoder_lr_ratio=0.1)
     with pytest.raises(ConfigError, match=r"data.feature_cache_draws.*encoder_lr_ratio 0"):
