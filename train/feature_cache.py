@@ -17,6 +17,10 @@ same code path), bit for bit; its features are the encoder's output for the same
 computed in a batch of other uncached samples (the same up to the round-off of a batch's
 arithmetic, and the same dtype: float32, or the autocast dtype with optim.amp).
 
+A resumed run (`c2f train --resume`) starts with an empty cache and computes the entries again
+from the same keys: the same run as an uninterrupted one up to that round-off, not bit for bit
+(without the cache a resume is exact).
+
 Memory: one entry per distinct key drawn, at most (training objects x K); an EfficientNet-Lite0
 entry at 192 x 256 holds 67,584 floats (strides 8, 16, 32: 40 x 24 x 32 + 112 x 12 x 16 + 320
 x 6 x 8), 270 KB in float32, plus its labels (a few KB). Entries live in CPU memory and go to
