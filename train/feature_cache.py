@@ -71,8 +71,12 @@ class FeatureCache:
         self.stats.drawn += len(keys)
         entries = [self._entries[k] for k in keys]
         labels = collate([e[0] for e in entries])
+        # channels_last, as the encoder gives them in the uncached path: the decoder's
+        # convolutions on NCHW maps took 1.2x the backward time.
         encoded = [
-            torch.stack([e[1][level] for e in entries]).to(self.device, non_blocking=True)
+            torch.stack([e[1][level] for e in entries])
+            .to(self.device, non_blocking=True)
+            .contiguous(memory_format=torch.channels_last)
             for level in range(len(entries[0][1]))
         ]
         return labels, encoded
