@@ -71,8 +71,9 @@ class FeatureCache:
         self.stats.drawn += len(keys)
         entries = [self._entries[k] for k in keys]
         labels = collate([e[0] for e in entries])
-        # channels_last, as the encoder gives them in the uncached path: the decoder's
-        # convolutions on NCHW maps took 1.2x the backward time.
+        # channels_last, as the encoder gives them in the uncached path (the decoder's forward
+        # and backward on NCHW maps: 0.134-0.136 s against 0.120-0.135 s, batch 8, 192 x 256,
+        # measured beside another run).
         encoded = [
             torch.stack([e[1][level] for e in entries])
             .to(self.device, non_blocking=True)
