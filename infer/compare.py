@@ -36,7 +36,6 @@ compare, or an output not written.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 from collections import defaultdict
@@ -67,8 +66,7 @@ def right_or_wrong(pred: str | Path, gt: str | Path) -> tuple[dict[tuple, tuple]
     for m in scan.matched:
         if m.level is None:
             continue
-        ok = [not math.isnan(m.rot_err) and m.rot_err < t for t in ACC_THRESHOLDS.values()]
-        out[m.where] = (m.level, np.array(ok, dtype=bool))
+        out[m.where] = (m.level, m.right())
     return out, scan.predicted_images
 
 

@@ -159,6 +159,12 @@ class MatchedObject:
     #: ray_elevation; NaN = missed): > 0 means seen from higher above than it is
     elev_err: float = math.nan
 
+    def right(self) -> np.ndarray:
+        """(K,) bool: the rotation error under each of ACC_THRESHOLDS (pi/6, pi/18), in its
+        order; a missed target is wrong at every threshold."""
+        found = not math.isnan(self.rot_err)
+        return np.array([found and self.rot_err < t for t in ACC_THRESHOLDS.values()])
+
 
 @dataclass
 class Matching:
@@ -569,9 +575,8 @@ def ladder_curve(
     hits: dict[tuple, dict[int, list[np.ndarray]]] = defaultdict(lambda: defaultdict(list))
     for m in matched:
         if m.requested is not None and m.level == m.requested:
-            ok = [not math.isnan(m.rot_err) and m.rot_err < ACC_THRESHOLDS[k] for k in names]
             split, scene, _, gt_id = m.where
-            hits[(split, scene, gt_id)][m.level].append(np.array(ok, dtype=float))
+            hits[(split, scene, gt_id)][m.level].append(m.right().astype(float))
     acc = {t: {lv: np.mean(v, axis=0) for lv, v in per.items()} for t, per in hits.items()}
     pairs = []
     for lo in range(3):

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import torch
 
-from train.data import ObjectSampleDataset, collate
+from train.data import ObjectSampleDataset, collate, network_images
 from train.index import SampleKey
 
 
@@ -85,12 +85,11 @@ class FeatureCache:
     @torch.no_grad()
     def _encode(self, keys: list[SampleKey]) -> None:
         samples = [self.dataset[k] for k in keys]
-        images = torch.stack([s.pop("image") for s in samples]).to(self.device).float() / 255.0
-        images = images.contiguous(memory_format=torch.channels_last)
+        images = network_images(torch.stack([s.pop("image") for s in samples]), self.device)
         with self.autocast():
             encoded = self.net.encode(self.net.normalize(images))
         for i, (key, sample) in enumerate(zip(keys, samples, strict=True)):
-            maps = [f[i].detach().to("cpu", copy=True).contiguous() for f in encoded]
+            maps = [f[i].to("cpu", copy=True).contiguous() for f in encoded]  # no_grad: no graph
             self._entries[key] = (sample, maps)
             self.stats.nbytes += sum(m.numel() * m.element_size() for m in maps)
         self.stats.encoded += len(keys)

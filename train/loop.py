@@ -33,7 +33,7 @@ from train import distributed
 from train.backbones import FEATURE_STRIDE, build_feature_net, sample_at_pixels
 from train.checkpoint import read_checkpoint, remove_stale_temporaries, save_checkpoint
 from train.config import ConfigError, TrainConfig, to_dict
-from train.data import ObjectSampleDataset, make_loader
+from train.data import ObjectSampleDataset, make_loader, network_images
 from train.feature_cache import FeatureCache
 from train.index import (
     VAL_SEED,
@@ -455,8 +455,7 @@ def train(
                         if cache is not None:
                             feats = model(encoded=encoded)  # (B, D, H/8, W/8)
                         else:
-                            images = batch["image"].to(device, non_blocking=True).float() / 255.0
-                            images = images.contiguous(memory_format=torch.channels_last)
+                            images = network_images(batch["image"], device)
                             feats = model(net.normalize(images))
                     feats = feats.float()
                     tick = _lap(window_parts, "forward", tick)
