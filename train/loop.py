@@ -31,6 +31,7 @@ import yaml
 
 from train import distributed
 from train.backbones import FEATURE_STRIDE, build_feature_net, sample_at_pixels
+from train.backbones.fold import fold_batchnorms
 from train.checkpoint import read_checkpoint, remove_stale_temporaries, save_checkpoint
 from train.config import ConfigError, TrainConfig, to_dict
 from train.data import ObjectSampleDataset, make_loader, network_images
@@ -312,6 +313,11 @@ def train(
         if scaler.is_enabled() and saved.get("scaler"):
             scaler.load_state_dict(saved["scaler"])
         start_step = int(saved["step"])
+    # A frozen encoder's inference copy, its BatchNorms folded into the convolutions: the
+    # same features to float rounding in less than half the time (train.backbones.fold,
+    # docs/performance.md "Folded BatchNorm"). Made after the weights are loaded; a frozen
+    # encoder never changes after that.
+    folded_encoder = fold_batchnorms(net.encoder) if encoder_frozen else None
     model = net
     if dist.distributed:
         model = torch.nn.parallel.DistributedDataParallel(
@@ -455,8 +461,13 @@ def train(
                         if cache is not None:
                             feats = model(encoded=encoded)  # (B, D, H/8, W/8)
                         else:
-                            images = network_images(batch["image"], device)
-                            feats = model(net.normalize(images))
+                            images = net.normalize(network_images(batch["image"], device))
+                            if folded_encoder is not None:
+                                with torch.no_grad():
+                                    encoded = folded_encoder(images)
+                                feats = model(encoded=list(encoded))
+                            else:
+                                feats = model(images)
                     feats = feats.float()
                     tick = _lap(window_parts, "forward", tick)
                     uv = batch["uv"].to(device, non_blocking=True)

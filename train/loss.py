@@ -109,6 +109,45 @@ def contrastive_logits(
     return torch.cat([lv, ln, lc], dim=1)
 
 
+class _VertexCrossEntropy(torch.autograd.Function):
+    """vertex_loss's cross-entropy with a hand-written backward pass (gradient for the
+    features only: the memory, clutter and negatives are constants).
+
+    Forward: one (N, C) x (C, V + M + K) product for all logits, the neighbours masked, then a
+    log-sum-exp done in place on that one (N, V + M + K) buffer, which ends as the softmax P.
+    Backward: d loss_i / d logits_i = P_i - onehot(label_i), so the features' gradient is
+    (g (P - onehot)) @ A / T, one more product. Autograd's version of the same loss keeps
+    and re-reads about five buffers of that size (products, mask, the shifted logits, their
+    exponentials, the gradient of each); on 2 CPU cores the loss and its backward took about
+    half the time with this one (docs/performance.md, "The loss's own backward").
+    """
+
+    @staticmethod
+    def forward(ctx, features, labels, table, bias, neighbours, n_masked, temperature):
+        # features (N, C); table (V + M + K, C): the vertices, the other categories' vertices,
+        # the clutter; bias (V + M + K,): log(w) on the clutter columns, 0 elsewhere;
+        # neighbours (V, V) bool; n_masked = V (the columns the neighbour mask applies to).
+        scaled = features / temperature
+        logits = torch.addmm(bias, scaled, table.T)  # (N, V + M + K)
+        own = logits.gather(1, labels[:, None])[:, 0]  # (N,), never masked
+        logits[:, :n_masked].masked_fill_(neighbours[labels], float("-inf"))
+        peak = logits.amax(dim=1, keepdim=True)  # finite: the own logit is there
+        probs = logits.sub_(peak).exp_()  # in place: the buffer becomes exp(l - max)
+        total = probs.sum(dim=1, keepdim=True)
+        probs.div_(total)  # softmax P (N, V + M + K)
+        ctx.save_for_backward(probs, labels, table)
+        ctx.temperature = temperature
+        return (peak + total.log())[:, 0] - own
+
+    @staticmethod
+    def backward(ctx, grad):
+        probs, labels, table = ctx.saved_tensors
+        g = probs * grad[:, None]  # (N, V + M + K)
+        g.scatter_add_(1, labels[:, None], -grad[:, None])  # minus the one-hot of the label
+        grad_features = (g @ table) / ctx.temperature  # (N, C)
+        return grad_features, None, None, None, None, None, None
+
+
 def vertex_loss(
     features: torch.Tensor,
     labels: torch.Tensor,
@@ -122,27 +161,23 @@ def vertex_loss(
     """Per-feature cross-entropy (N,) of `contrastive_logits` with each feature's own vertex as
     the label (arguments as there).
 
-    Computed as logsumexp(vertex logits) (+) logsumexp(clutter logits) - own logit, without
-    concatenating the (N, V + K) logits or a log-softmax of them: half the time and memory of
-    F.cross_entropy on them, on 2 CPU cores (the same values to float rounding; a test checks
-    values and gradients against it). The own vertex is never masked (neighbours are distinct).
+    Computed without building the logits as a differentiable graph: one product for all
+    columns, an in-place log-sum-exp and a hand-written backward (_VertexCrossEntropy). The
+    same values and gradients as F.cross_entropy over contrastive_logits, to float rounding
+    (a test checks both, float64, with masked neighbours and other categories' negatives).
+    The own vertex is never masked (neighbours are distinct).
     """
     _check_logit_inputs(
         features, labels, vertex_memory, clutter, neighbours, temperature, clutter_weight,
         negatives,
     )  # fmt: skip
-    mem = vertex_memory.detach().to(features.dtype)
-    clu = clutter.detach().to(features.dtype)
-    lv = (features @ mem.T) / temperature  # (N, V)
-    own = lv.gather(1, labels[:, None])[:, 0]  # (N,)
-    lv = lv.masked_fill(neighbours.to(features.device)[labels], float("-inf"))
-    lc = (features @ clu.T) / temperature  # (N, K)
-    lse_vertices = torch.logsumexp(lv, dim=1)
-    if negatives is not None:  # the other categories' vertices, one more logsumexp
-        ln = (features @ negatives.detach().to(features.dtype).T) / temperature  # (N, M)
-        lse_vertices = torch.logaddexp(lse_vertices, torch.logsumexp(ln, dim=1))
-    lse = torch.logaddexp(lse_vertices, torch.logsumexp(lc, dim=1) + math.log(clutter_weight))
-    return lse - own
+    parts = [vertex_memory] + ([negatives] if negatives is not None else []) + [clutter]
+    table = torch.cat([p.detach().to(features.dtype) for p in parts])  # (V + M + K, C)
+    V, K = vertex_memory.shape[0], clutter.shape[0]
+    bias = torch.zeros(table.shape[0], dtype=features.dtype, device=features.device)
+    bias[table.shape[0] - K :] = math.log(clutter_weight)
+    nb = neighbours.to(features.device)
+    return _VertexCrossEntropy.apply(features, labels, table, bias, nb, V, temperature)
 
 
 def background_loss(background: torch.Tensor, vertex_memory: torch.Tensor) -> torch.Tensor:
