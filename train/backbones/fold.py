@@ -4,7 +4,7 @@ A frozen encoder (`optim.encoder_lr_ratio 0`) runs its BatchNorm layers in eval 
 is a fixed per-channel affine map y = a x + b. Folded into the convolution before it, the
 pair is one convolution with weights a W and bias a c + b (torch.nn.utils.fusion), the same
 function up to float rounding. In a profile of the training step on 2 CPU cores (batch 8,
-192 x 256) the 49 BatchNorm passes of EfficientNet-Lite0 took about 30 ms of a 360 ms step
+192 x 256) the 48 BatchNorm passes of EfficientNet-Lite0 took about 30 ms of a 360 ms step
 and the clamps of ReLU6 about 22 ms; the copy folds the first and does the second in place
 where its input has no other use (no autograd graph is kept: the copy has no trainable
 parameters). The encoder's forward pass: 65-83 ms against 151-201 ms (docs/performance.md,
