@@ -94,30 +94,20 @@ def test_vertex_loss_equals_cross_entropy_of_the_written_out_logits():
     assert torch.allclose(a.grad, b.grad, rtol=1e-10, atol=1e-12)
 
 
-def test_vertex_loss_with_other_categories_negatives_equals_the_written_out_logits():
-    """The same comparison with another category's vertices as unmasked negatives (the
-    multi-category loss), and the gradient by gradcheck."""
+def test_gradcheck_vertex_loss_with_other_categories_negatives():
+    """The hand-written backward with another category's vertices as negatives (their values
+    against the written-out logits: tests/train/test_multi_category.py)."""
     g = torch.Generator().manual_seed(3)
-    f = F.normalize(torch.randn(40, 6, generator=g, dtype=torch.float64), dim=1)
-    mem = F.normalize(torch.randn(25, 6, generator=g, dtype=torch.float64), dim=1)
-    other = F.normalize(torch.randn(15, 6, generator=g, dtype=torch.float64), dim=1)
-    clutter = F.normalize(torch.randn(10, 6, generator=g, dtype=torch.float64), dim=1)
-    labels = torch.randint(0, 25, (40,), generator=g)
+    f = F.normalize(torch.randn(6, 5, generator=g, dtype=torch.float64), dim=1)
+    mem, other, clutter = (
+        F.normalize(torch.randn(n, 5, generator=g, dtype=torch.float64), dim=1) for n in (7, 4, 3)
+    )
+    labels = torch.tensor([0, 2, 6, 2, 5, 1])
     nb = torch.cdist(mem, mem) < 0.9
     nb.fill_diagonal_(False)
-    a, b = f.clone().requires_grad_(True), f.clone().requires_grad_(True)
-    fused = vertex_loss(a, labels, mem, clutter, nb, 0.1, 0.01, negatives=other)
-    logits = contrastive_logits(b, labels, mem, clutter, nb, 0.1, 0.01, negatives=other)
-    assert logits.shape == (40, 25 + 15 + 10)
-    ref = F.cross_entropy(logits, labels, reduction="none")
-    assert torch.allclose(fused, ref, rtol=1e-12, atol=1e-12)
-    weights = torch.rand(40, generator=g, dtype=torch.float64)
-    (fused * weights).sum().backward()
-    (ref * weights).sum().backward()
-    assert torch.allclose(a.grad, b.grad, rtol=1e-10, atol=1e-12)
     assert torch.autograd.gradcheck(
-        lambda x: vertex_loss(x, labels[:6], mem, clutter, nb, 0.1, 0.01, negatives=other),
-        (f[:6].clone().requires_grad_(True),),
+        lambda x: vertex_loss(x, labels, mem, clutter, nb, 0.1, 0.01, negatives=other),
+        (f.requires_grad_(True),),
     )
 
 
