@@ -84,6 +84,11 @@ class DataConfig:
     )
     workers: int = _f(2, "DataLoader worker processes (0: load in the main process)")
     max_resample: int = _f(20, "attempts to replace a bad or empty sample before giving up")
+    decoded_cache_mb: int = _f(
+        512,
+        "MB of decoded images and masks each loader process keeps, so that a file drawn "
+        "again is not decoded again (train/decoded_cache.py; 0: decode every time)",
+    )
     feature_cache_draws: int = _f(
         0,
         "K > 0: each training object is drawn under one of K fixed augmentations, and the "
@@ -329,6 +334,10 @@ class TrainConfig:
                 raise ConfigError(f"data.sources[{s.path}].weight: expected > 0, got {s.weight}")
         if not 0.0 <= d.val_holdout < 1.0:
             raise ConfigError(f"data.val_holdout: expected in [0, 1), got {d.val_holdout}")
+        if int(d.decoded_cache_mb) != d.decoded_cache_mb or d.decoded_cache_mb < 0:
+            raise ConfigError(
+                f"data.decoded_cache_mb: expected an integer >= 0, got {d.decoded_cache_mb}"
+            )
         if int(d.feature_cache_draws) != d.feature_cache_draws or d.feature_cache_draws < 0:
             raise ConfigError(
                 f"data.feature_cache_draws: expected an integer >= 0, got {d.feature_cache_draws}"

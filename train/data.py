@@ -58,6 +58,7 @@ from posecore.imageops import LabelledImage
 from posecore.textures import TextureSource, procedural_texture
 from train.backbones import FEATURE_STRIDE
 from train.config import AugmentConfig, DataConfig
+from train.decoded_cache import DecodedCache
 from train.index import DataError, ObjectRef, SampleKey, TrainIndex, category_of
 from train.photometric import color_jitter, photometric
 
@@ -130,6 +131,8 @@ class ObjectSampleDataset(Dataset):
         self._backgrounds: TextureSource | None = None
         self._bad: set[tuple[int, int]] = set()
         self._scenes: dict[str, dict[int, records.FrameRecord]] = {}
+        # Decoded images and masks (each process its own: the dataset is pickled empty).
+        self._decoded = DecodedCache(int(data.decoded_cache_mb) * 2**20)
 
     def refs(self, source: int) -> list[ObjectRef]:
         s = self.index.sources[source]
@@ -180,7 +183,10 @@ class ObjectSampleDataset(Dataset):
         scene = Path(ref.scene)
         try:
             frame = self._frame(ref.scene, ref.im_id)
-            rgb = records.read_rgb(records.find_rgb(scene, ref.im_id))
+            rgb = self._decoded.get(
+                ("rgb", ref.scene, ref.im_id),
+                lambda: records.read_rgb(records.find_rgb(scene, ref.im_id)),
+            )
         except (records.RecordError, cv2.error, OSError) as exc:
             raise SampleError(f"{scene} image {ref.im_id}: {exc}") from exc
         H, W = rgb.shape[:2]
@@ -198,9 +204,9 @@ class ObjectSampleDataset(Dataset):
             T = np.array(frame.objects[g].cam_from_obj, dtype=np.float64)
             T[:3, 3] *= scale
             poses.append(T)
-            masks.append(_read_optional_mask(records.mask_path(scene, ref.im_id, g), (H, W)))
+            masks.append(self._mask(records.mask_path(scene, ref.im_id, g), (H, W)))
             visib.append(
-                _read_optional_mask(records.mask_path(scene, ref.im_id, g, visible=True), (H, W))
+                self._mask(records.mask_path(scene, ref.im_id, g, visible=True), (H, W))
                 if g == ref.gt_id
                 else None
             )
@@ -211,8 +217,14 @@ class ObjectSampleDataset(Dataset):
             visib.append(None)
         return LabelledImage(rgb, frame.camera.K, labels, masks, visib)
 
-    @staticmethod
+    def _mask(self, path: Path, shape: tuple[int, int]) -> np.ndarray | None:
+        """The mask at `path` (None where there is no such file), decoded once per process."""
+        return self._decoded.get(
+            ("mask", str(path), shape), lambda: _read_optional_mask(path, shape)
+        )
+
     def _foreground(
+        self,
         scene: Path,
         ref: ObjectRef,
         frame: records.FrameRecord,
@@ -228,9 +240,9 @@ class ObjectSampleDataset(Dataset):
             if g == ref.gt_id:
                 m = target_visib if target_visib is not None else target_full
             else:
-                m = _read_optional_mask(records.mask_path(scene, ref.im_id, g, visible=True), shape)
+                m = self._mask(records.mask_path(scene, ref.im_id, g, visible=True), shape)
                 if m is None:
-                    m = _read_optional_mask(records.mask_path(scene, ref.im_id, g), shape)
+                    m = self._mask(records.mask_path(scene, ref.im_id, g), shape)
             if m is None:
                 return None
             out |= m
