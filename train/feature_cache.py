@@ -56,11 +56,16 @@ class FeatureCache:
     samples in the order of keys.
     """
 
-    def __init__(self, dataset: ObjectSampleDataset, net, device: torch.device, autocast) -> None:
+    def __init__(
+        self, dataset: ObjectSampleDataset, net, device: torch.device, autocast, encoder=None
+    ) -> None:
         """dataset: the training samples (train mode); net: the FeatureNet (its frozen
         encoder, `normalize` and `encode`); autocast: a callable returning the context the
-        encoder runs in (the training step's autocast)."""
+        encoder runs in (the training step's autocast); encoder: what encodes the normalised
+        images instead of `net.encode` (the training loop's folded copy of the frozen encoder,
+        train.backbones.fold), or None."""
         self.dataset, self.net, self.device, self.autocast = dataset, net, device, autocast
+        self.encode = net.encode if encoder is None else encoder
         self._entries: dict[SampleKey, tuple[dict, list[torch.Tensor]]] = {}
         self.stats = CacheStats()
 
@@ -87,7 +92,7 @@ class FeatureCache:
         samples = [self.dataset[k] for k in keys]
         images = network_images(torch.stack([s.pop("image") for s in samples]), self.device)
         with self.autocast():
-            encoded = self.net.encode(self.net.normalize(images))
+            encoded = list(self.encode(self.net.normalize(images)))
         for i, (key, sample) in enumerate(zip(keys, samples, strict=True)):
             maps = [f[i].to("cpu", copy=True).contiguous() for f in encoded]  # no_grad: no graph
             self._entries[key] = (sample, maps)

@@ -335,7 +335,11 @@ def train(
     cache = loader = None
     if draws:  # the frozen encoder's features kept per (object, draw): no loader
         cache = FeatureCache(
-            train_set, net, device, lambda: torch.autocast(device.type, amp_dtype, enabled=use_amp)
+            train_set,
+            net,
+            device,
+            lambda: torch.autocast(device.type, amp_dtype, enabled=use_amp),
+            encoder=folded_encoder,
         )
     else:
         # page-locked batches on CUDA, so that the copies to the GPU overlap the compute
