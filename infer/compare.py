@@ -199,7 +199,8 @@ def plot(result: dict, path: str | Path, names: tuple[str, str] = ("A", "B")) ->
     left.set_ylim(0, 1)
     left.set_ylabel("accuracy")
     right.axhline(0.0, color="grey", lw=0.8)
-    right.set_ylabel(f"{b} - {a} (95% interval)")
+    right.set_ylabel("B - A (95% interval)")
+    right.set_title(f"B = {b}, A = {a}", fontsize=8)  # long names do not fit the axis label
     for ax in (left, right):
         ax.set_xticks(x, labels)
         ax.grid(alpha=0.3)
