@@ -76,7 +76,7 @@ def fold_batchnorms(encoder: nn.Module, memory_format=torch.channels_last) -> to
         _set_module(folded, conv_node.target, fuse_conv_bn_eval(conv, bn))
         node.replace_all_uses_with(conv_node)
         folded.graph.erase_node(node)
-    # ReLU6 (F.relu6, or its clamp) in place when nothing else reads its input.
+    # F.relu6 in place when nothing else reads its input (a folded convolution's output).
     for node in folded.graph.nodes:
         if node.op == "call_function" and node.target is F.relu6:
             src = node.args[0]
