@@ -140,6 +140,7 @@ class _VertexCrossEntropy(torch.autograd.Function):
         return (peak + total.log())[:, 0] - own
 
     @staticmethod
+    @torch.autograd.function.once_differentiable  # the backward itself is not differentiated
     def backward(ctx, grad):
         probs, labels, table = ctx.saved_tensors
         g = probs * grad[:, None]  # (N, V + M + K)
