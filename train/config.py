@@ -117,6 +117,17 @@ class AugmentConfig:
     center: bool = _f(
         False, "move the object's origin to the canvas centre first (object-centred crops)"
     )
+    crop_size: list[int] = _f(
+        [],
+        "[h, w], multiples of 32 within the canvas: after the geometric ops, a training sample "
+        "is this window around its target (the centre of the target's full-mask box, moved by "
+        "up to crop_jitter of the window's side; textures where it leaves the canvas), so that "
+        "the network's pixels go to the labelled object (train/data.py); []: the whole canvas. "
+        "Validation and inference keep data.image_size",
+    )
+    crop_jitter: float = _f(
+        0.15, "the crop window's centre lies up to this share of its side off the target's"
+    )
     textures: str = _f(
         "builtin",
         "padding textures: builtin (offline photos + procedural), procedural, or a folder "
@@ -389,6 +400,16 @@ class TrainConfig:
             _number(f"augment.{name}", getattr(a, name), 0.0, 1.0)
         _number("augment.hue", a.hue, 0.0, 0.5)
         _number("augment.object_size", a.object_size, 0.0)
+        _number("augment.crop_jitter", a.crop_jitter, 0.0, 0.5)
+        if a.crop_size and (
+            len(a.crop_size) != 2
+            or any(int(c) != c or c <= 0 or c % CANVAS_MULTIPLE for c in a.crop_size)
+            or any(c > s for c, s in zip(a.crop_size, d.image_size, strict=True))
+        ):
+            raise ConfigError(
+                f"augment.crop_size: expected [] or [h, w], multiples of {CANVAS_MULTIPLE} "
+                f"within data.image_size {d.image_size}, got {a.crop_size}"
+            )
         _number("loss.neighbour_radius", self.loss.neighbour_radius, 0.0)
         _number("loss.background_weight", self.loss.background_weight, 0.0)
         at_least = {

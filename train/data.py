@@ -8,7 +8,9 @@ A sample is one labelled object of one image. Per sample, all in the training ca
   texture padding (docs/method.md section 3: content scaled by
   1 / s about the object, distance d' = d s), random 2D translation, horizontal flip (the
   mirrored pose of posecore.imageops.hflip: projecting the cuboid with it is the vertex
-  re-indexing by the mirror map); then, each with its own probability (all off by default):
+  re-indexing by the mirror map); with `augment.crop_size`, the window of that size around
+  the target (`_crop`: what the network sees; validation keeps the whole canvas); then, each
+  with its own probability (all off by default):
   background replacement (every pixel outside the visible masks of all labelled objects
   from a random photo / texture, posecore.imageops.replace_background), random erasing
   (rectangles of noise or texture over the object, removed from its visible mask:
@@ -273,8 +275,9 @@ class ObjectSampleDataset(Dataset):
         """Geometry (scale, translation, flip) and colour jitter from `rng`; background
         replacement when `foreground` (the image carries `_load`'s foreground entry last; it
         is removed here), random erasing and the photometric ops from the `side` streams
-        (`_side_streams`: background, erasing, photometric). Order: geometry, background,
-        erasing, colour jitter, photometric. category: the target's, for `object_size`."""
+        (`_side_streams`: background, erasing, photometric), the crop from its own stream.
+        Order: geometry, crop, background, erasing, colour jitter, photometric. category: the
+        target's, for `object_size`."""
         a = self.aug
         H, W = img.height, img.width
         lo, hi = a.scale_range
@@ -297,6 +300,9 @@ class ObjectSampleDataset(Dataset):
             )
         if rng.uniform() < a.hflip_p:
             img = imageops.hflip(img)
+        if a.crop_size and side is not None:
+            img = self._crop(img, side[3])
+            H, W = img.height, img.width
         if foreground and side is not None:
             img, keep = _split_foreground(img)
             if keep is not None:
@@ -310,6 +316,27 @@ class ObjectSampleDataset(Dataset):
         if side is not None:
             rgb = photometric(rgb, side[2], a)
         return LabelledImage(rgb, img.K, img.cam_from_obj, img.masks, img.masks_visib)
+
+    def _crop(self, img: LabelledImage, rng: np.random.Generator) -> LabelledImage:
+        """The augment.crop_size (h, w) window around the target (object 0): centred on its
+        full mask's box (its visible mask's where it has no full mask, its origin pixel where
+        neither has a pixel), moved by up to crop_jitter x (w, h); outside the canvas filled
+        with a texture. Everything drawn from `rng` (the crop's own stream)."""
+        h, w = (int(x) for x in self.aug.crop_size)
+        centre = None
+        for masks in (img.masks, img.masks_visib):
+            m = masks[0] if masks else None
+            if m is not None and m.any():
+                ys, xs = np.nonzero(m)
+                centre = ((xs.min() + xs.max()) / 2.0, (ys.min() + ys.max()) / 2.0)
+                break
+        if centre is None:
+            centre = tuple(imageops.origin_pixel(img.cam_from_obj[0], img.K))
+        j = self.aug.crop_jitter
+        cx = centre[0] + rng.uniform(-j, j) * w
+        cy = centre[1] + rng.uniform(-j, j) * h
+        x0, y0 = int(round(cx - (w - 1) / 2.0)), int(round(cy - (h - 1) / 2.0))
+        return imageops.crop(img, x0, y0, w, h, fill=self.textures.sample(rng, h, w))
 
     def _distance_factor(self, img: LabelledImage, category: str, size: float) -> float:
         """The distance factor s (imageops.scale_translate about the target's origin pixel:
@@ -495,15 +522,15 @@ def occluder_cells(img: LabelledImage, stride: int = FEATURE_STRIDE) -> np.ndarr
 def _side_ops(a: AugmentConfig) -> bool:
     """Whether any op that draws from the side streams is on."""
     probs = (a.background_p, a.erase_p, a.grayscale_p, a.blur_p, a.noise_p, a.jpeg_p)
-    return any(p > 0 for p in probs)
+    return any(p > 0 for p in probs) or bool(a.crop_size)
 
 
 def _side_streams(rng: np.random.Generator) -> tuple[np.random.Generator, ...]:
-    """(background, erasing, photometric) generators: `rng`'s bit generator jumped by 1, 2 and
-    3 x 2^128 draws (PCG64.jumped), independent of each other and of `rng`, which is left
-    untouched; deterministic functions of `rng`'s state."""
+    """(background, erasing, photometric, crop) generators: `rng`'s bit generator jumped by 1,
+    2, 3 and 4 x 2^128 draws (PCG64.jumped), independent of each other and of `rng`, which is
+    left untouched; deterministic functions of `rng`'s state."""
     bits: Any = rng.bit_generator  # PCG64 for default_rng; jumped() is not on BitGenerator
-    return tuple(np.random.Generator(bits.jumped(k)) for k in (1, 2, 3))
+    return tuple(np.random.Generator(bits.jumped(k)) for k in (1, 2, 3, 4))
 
 
 def _split_foreground(img: LabelledImage) -> tuple[LabelledImage, np.ndarray | None]:

@@ -434,7 +434,6 @@ def train(
         )
 
     # ---- the loop
-    H, W = cfg.data.image_size
     step = start_step
     saved_path: Path | None = None
     window_loss = window_v = window_b = 0.0
@@ -476,6 +475,8 @@ def train(
                     tick = _lap(window_parts, "forward", tick)
                     uv = batch["uv"].to(device, non_blocking=True)
                     bg_uv = batch["bg_uv"].to(device, non_blocking=True)
+                    # the images' size (augment.crop_size's window when cropping)
+                    H, W = (n * FEATURE_STRIDE for n in feats.shape[-2:])
                     vertex_f = sample_at_pixels(feats, uv, (H, W))
                     bg_f = sample_at_pixels(feats, bg_uv, (H, W))
                     visible = batch["visible"].to(device, non_blocking=True)
