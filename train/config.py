@@ -257,6 +257,12 @@ class LossConfig:
         1.5, "vertices closer than this many grid spacings are not negatives"
     )
     background_weight: float = _f(0.1, "weight of mean(background . vertex memory)")
+    max_vertices: int = _f(
+        0,
+        "at most this many of a batch's visible vertices enter the cross-entropy (a uniform "
+        "draw, seeded by seed, step and micro-batch); the memory update still uses all of "
+        "them (train.loss.subsample_visible); 0: all",
+    )
 
 
 @dataclass
@@ -419,6 +425,7 @@ class TrainConfig:
             "data.max_resample": (d.max_resample, 0),
             "data.mask_margin_px": (d.mask_margin_px, 0),
             "data.occluder_samples": (d.occluder_samples, 0),
+            "loss.max_vertices": (self.loss.max_vertices, 0),
             "data.min_visible_vertices": (d.min_visible_vertices, 1),
             "model.feature_dim": (self.model.feature_dim, 1),
             "model.decoder_channels": (self.model.decoder_channels, 1),

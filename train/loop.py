@@ -26,6 +26,7 @@ from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import torch
 import yaml
 
@@ -44,7 +45,7 @@ from train.index import (
     build_index,
     validation_keys,
 )
-from train.loss import batch_contrastive_loss
+from train.loss import batch_contrastive_loss, subsample_visible
 from train.memory import MeshStats, NeuralMeshBank, neighbour_mask
 from train.validation import correspondence_accuracy
 
@@ -177,6 +178,12 @@ def _memory_stats(
         valid = (bg_valid & rows[:, None]).reshape(-1)
         out.append(mesh.stats(feats, labels, bg_feats.reshape(-1, C), valid))
     return out
+
+
+def _loss_seed(seed: int, step: int, micro: int, rank: int) -> int:
+    """The seed of loss.max_vertices' draw at (step, micro-batch, rank): a function of these
+    alone, so that a resumed run draws what an uninterrupted one does."""
+    return int(np.random.SeedSequence([seed, step, micro, rank, 0x1055]).generate_state(1)[0])
 
 
 def _lap(parts: dict[str, float], part: str, since: float) -> float:
@@ -486,9 +493,15 @@ def train(
                         (bank[c].vertex_features, bank[c].clutter, neighbours[i])
                         for i, c in enumerate(bank.categories)
                     ]
+                    loss_visible = visible
+                    if cfg.loss.max_vertices:
+                        g = torch.Generator().manual_seed(
+                            _loss_seed(cfg.seed, step, micro, dist.rank)
+                        )
+                        loss_visible = subsample_visible(visible, cfg.loss.max_vertices, g)
                     parts = batch_contrastive_loss(
                         vertex_f,
-                        visible,
+                        loss_visible,
                         category,
                         bg_f,
                         bg_valid,

@@ -31,6 +31,7 @@ __all__ = [
     "background_loss",
     "batch_contrastive_loss",
     "contrastive_logits",
+    "subsample_visible",
     "vertex_loss",
 ]
 
@@ -179,6 +180,24 @@ def vertex_loss(
     bias[table.shape[0] - K :] = math.log(clutter_weight)
     nb = neighbours.to(features.device)
     return _VertexCrossEntropy.apply(features, labels, table, bias, nb, V, temperature)
+
+
+def subsample_visible(
+    visible: torch.Tensor, max_count: int, generator: torch.Generator
+) -> torch.Tensor:
+    """`visible` (B, V) bool with at most `max_count` True entries left: a uniform draw
+    without replacement from `generator` among the True ones (`visible` itself, not a copy,
+    when there are no more than max_count, or max_count is 0)."""
+    check_tensor(visible, "visible", (None, None), floating=False)
+    if max_count < 0:
+        raise ValueError(f"max_count: expected >= 0, got {max_count}")
+    flat = torch.nonzero(visible.reshape(-1)).squeeze(1)
+    if max_count == 0 or flat.numel() <= max_count:
+        return visible
+    keep = flat[torch.randperm(flat.numel(), generator=generator)[:max_count]]
+    out = torch.zeros_like(visible).reshape(-1)
+    out[keep] = True
+    return out.reshape(visible.shape)
 
 
 def background_loss(background: torch.Tensor, vertex_memory: torch.Tensor) -> torch.Tensor:

@@ -12,6 +12,7 @@ from train.loss import (
     background_loss,
     batch_contrastive_loss,
     contrastive_logits,
+    subsample_visible,
     vertex_loss,
 )
 from train.memory import neighbour_mask
@@ -174,3 +175,28 @@ def test_bad_input_raises_naming_the_argument():
         contrastive_logits(f, torch.tensor([0, 1]), mem, mem, torch.zeros(3, 3, dtype=torch.bool))
     with pytest.raises(ValueError, match="temperature"):
         contrastive_logits(f, torch.tensor([0, 1]), mem, mem, nb, temperature=0.0)
+
+
+def test_subsample_visible_keeps_a_uniform_subset_of_the_visible():
+    visible = torch.zeros(4, 50, dtype=torch.bool)
+    visible[0, :30] = visible[2, 10:40] = visible[3, 45:] = True  # 65 visible
+    g = torch.Generator().manual_seed(3)
+    sub = subsample_visible(visible, 20, g)
+    assert sub.shape == visible.shape and int(sub.sum()) == 20
+    assert not (sub & ~visible).any()  # only visible vertices are kept
+    again = subsample_visible(visible, 20, torch.Generator().manual_seed(3))
+    assert torch.equal(sub, again)  # a function of the generator's seed
+    other = subsample_visible(visible, 20, torch.Generator().manual_seed(4))
+    assert not torch.equal(sub, other)
+    # no more than asked: the mask itself; 0: all
+    assert subsample_visible(visible, 65, g) is visible
+    assert subsample_visible(visible, 0, g) is visible
+    # uniform: over many draws every visible entry is kept about 20 / 65 of the time
+    counts = torch.zeros(visible.shape)
+    for s in range(400):
+        counts += subsample_visible(visible, 20, torch.Generator().manual_seed(s)).float()
+    share = counts[visible] / 400
+    assert abs(float(share.mean()) - 20 / 65) < 1e-6
+    assert float(share.min()) > 0.2 and float(share.max()) < 0.42
+    with pytest.raises(ValueError, match="max_count"):
+        subsample_visible(visible, -1, g)

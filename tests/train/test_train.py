@@ -83,6 +83,19 @@ def test_same_seed_gives_identical_weights(toy_dataset, two_step_run, tmp_path):
     assert first.val == again.val
 
 
+def test_loss_max_vertices_is_reproducible_and_changes_the_steps(toy_dataset, tmp_path):
+    """loss.max_vertices draws from (seed, step, micro-batch): the same run twice gives the
+    same weights; the draw changes what is learnt (against the full loss)."""
+    few = {"optim__max_steps": 3, "loss__max_vertices": 40}
+    a = train(make_tiny_config(toy_dataset, **few), tmp_path / "a", progress=False)
+    b = train(make_tiny_config(toy_dataset, **few), tmp_path / "b", progress=False)
+    _same_state(a.model.state_dict(), b.model.state_dict())
+    _same_state(a.bank.state_dict(), b.bank.state_dict())
+    full = train(make_tiny_config(toy_dataset, optim__max_steps=3), tmp_path / "c", progress=False)
+    pa, pf = a.model.state_dict(), full.model.state_dict()
+    assert any(not torch.equal(pa[k], pf[k]) for k in pa if pa[k].is_floating_point())
+
+
 @pytest.mark.slow  # 9 s
 def test_loss_decreases_over_30_steps(tiny_config, tmp_path):
     cfg = tiny_config(optim__max_steps=30, checkpoint_every=0)
