@@ -323,20 +323,19 @@ class ObjectSampleDataset(Dataset):
         neither has a pixel), moved by up to crop_jitter x (w, h); outside the canvas filled
         with a texture. Everything drawn from `rng` (the crop's own stream)."""
         h, w = (int(x) for x in self.aug.crop_size)
-        centre = None
-        for masks in (img.masks, img.masks_visib):
-            m = masks[0] if masks else None
-            if m is not None and m.any():
-                ys, xs = np.nonzero(m)
-                centre = ((xs.min() + xs.max()) / 2.0, (ys.min() + ys.max()) / 2.0)
-                break
-        if centre is None:
+        box = _target_box(img)
+        if box is not None:
+            bx, by, bw, bh = box
+            centre = (bx + (bw - 1) / 2.0, by + (bh - 1) / 2.0)
+        else:
             centre = tuple(imageops.origin_pixel(img.cam_from_obj[0], img.K))
         j = self.aug.crop_jitter
         cx = centre[0] + rng.uniform(-j, j) * w
         cy = centre[1] + rng.uniform(-j, j) * h
         x0, y0 = int(round(cx - (w - 1) / 2.0)), int(round(cy - (h - 1) / 2.0))
-        return imageops.crop(img, x0, y0, w, h, fill=self.textures.sample(rng, h, w))
+        inside = x0 >= 0 and y0 >= 0 and x0 + w <= img.width and y0 + h <= img.height
+        fill = None if inside else self.textures.sample(rng, h, w)  # drawn only when needed
+        return imageops.crop(img, x0, y0, w, h, fill=fill)
 
     def _distance_factor(self, img: LabelledImage, category: str, size: float) -> float:
         """The distance factor s (imageops.scale_translate about the target's origin pixel:
@@ -365,15 +364,8 @@ class ObjectSampleDataset(Dataset):
         and removed from the target's visible mask (made all True first if it had none)."""
         a = self.aug
         H, W = img.height, img.width
-        full = img.masks[0] if img.masks else None
         visib = img.masks_visib[0] if img.masks_visib else None
-        ref_box = None
-        for m in (full, visib):
-            if m is not None and m.any():
-                ys, xs = np.nonzero(m)
-                x0, y0 = int(xs.min()), int(ys.min())
-                ref_box = (x0, y0, int(xs.max()) - x0 + 1, int(ys.max()) - y0 + 1)
-                break
+        ref_box = _target_box(img)
         n = int(rng.integers(1, a.erase_count + 1))
         boxes = imageops.random_boxes(rng, H, W, n, a.erase_area, within=ref_box)
         fills = []
@@ -517,6 +509,18 @@ def occluder_cells(img: LabelledImage, stride: int = FEATURE_STRIDE) -> np.ndarr
         if m is not None and pose is not None:
             covered &= ~m
     return covered.reshape(shape).all(axis=(1, 3))
+
+
+def _target_box(img: LabelledImage) -> tuple[int, int, int, int] | None:
+    """(x0, y0, width, height) in pixels of the target's (object 0's) full mask, else of its
+    visible mask, where that mask has a pixel; None otherwise."""
+    for masks in (img.masks, img.masks_visib):
+        m = masks[0] if masks else None
+        if m is not None and m.any():
+            ys, xs = np.nonzero(m)
+            x0, y0 = int(xs.min()), int(ys.min())
+            return x0, y0, int(xs.max()) - x0 + 1, int(ys.max()) - y0 + 1
+    return None
 
 
 def _side_ops(a: AugmentConfig) -> bool:
